@@ -1,0 +1,73 @@
+"""The `ir2swarm` command line: each command lives with its module and registers itself here."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+from ir2swarm import __version__
+
+
+def _bench(args: argparse.Namespace) -> int:
+    if args.suite == "core":
+        from ir2swarm.bench.core import run_core_bench
+
+        results = run_core_bench(args.json, seed=args.seed)
+    else:
+        from ir2swarm.bench.plan import run_plan_bench
+
+        results = run_plan_bench(args.json)
+    if args.json:
+        print(f"wrote {args.json}")
+    missed = [k for k, v in results.items() if isinstance(v, dict) and v.get("meets_target") is False]
+    if missed:
+        print(f"targets missed: {', '.join(missed)}", file=sys.stderr)
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="ir2swarm", description="Multi-robot exploration under sparse, intermittent connectivity (IR2)."
+    )
+    parser.add_argument("--version", action="version", version=f"ir2swarm {__version__}")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+
+    from ir2swarm.maps import cli as maps_cli
+
+    maps_cli.register(sub)
+
+    bench = sub.add_parser("bench", help="time the hot paths against naive references in the same run")
+    bench.add_argument("suite", choices=["core", "plan"])
+    bench.add_argument("--json", metavar="FILE", help="also write the figures as JSON")
+    bench.add_argument("--seed", type=int, default=0)
+    bench.set_defaults(func=_bench)
+
+    try:
+        from ir2swarm.eval import cli as eval_cli
+    except ImportError:  # the evaluation harness is optional at import time for `maps`/`bench`
+        eval_cli = None
+    if eval_cli is not None:
+        eval_cli.register(sub)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    from ir2swarm.config import ConfigError
+    from ir2swarm.maps import MapError
+
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if not getattr(args, "func", None):
+        parser.print_help()
+        return 2
+    try:
+        return int(args.func(args) or 0)
+    except (ConfigError, MapError) as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,168 @@
+"""Typed configuration: dataclasses with defaults = the paper preset, loaded strictly from YAML.
+
+A key that does not exist, or a value of the wrong type, is a ConfigError naming the full key
+(`sim.sensor_range`), so a typo in a preset never silently falls back to a default.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import types
+import typing
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Literal, Optional
+
+import yaml
+
+
+class ConfigError(ValueError):
+    """A configuration file or value that does not match the schema."""
+
+
+@dataclass
+class CommsConfig:
+    """How robots connect. Paper preset: log-distance path loss with obstacle attenuation."""
+
+    model: Literal["signal", "proximity"] = "signal"
+    range: float = 80.0  # proximity model: link if distance <= range (cells)
+    p_t: float = -20.0  # transmit power (dBm)
+    threshold: float = -70.0  # link if received power >= threshold (dBm)
+    pl0: float = 31.0  # path loss at the reference distance (dB)
+    d0: float = 35.0  # reference distance (cells)
+    gamma: float = 2.0  # free-space path-loss exponent
+    gamma_obs: float = 4.0  # through-obstacle path-loss exponent
+    loss: float = 0.0  # per-message drop probability
+    latency_ticks: int = 0  # delivery delay of every message
+    bandwidth_bytes_per_tick: Optional[int] = None  # per directed link; None = unlimited
+
+
+@dataclass
+class SimConfig:
+    """The in-process simulator (units: cells, steps)."""
+
+    n_robots: int = 4
+    max_steps: int = 196
+    sensor_range: int = 80
+    done_fraction: float = 0.99  # every robot's own belief must hold this share of free cells
+
+
+@dataclass
+class EvalConfig:
+    planner: Literal["nearest", "pursuit", "preplanned", "ir2"] = "nearest"
+    maps: Optional[str] = None  # folder of map files (PNG, ROS YAML, .npy)
+    kind: Optional[str] = None  # or a generator kind
+    episodes: int = 100
+    seed: int = 0
+    workers: int = 1
+
+
+@dataclass
+class Config:
+    sim: SimConfig = field(default_factory=SimConfig)
+    comms: CommsConfig = field(default_factory=CommsConfig)
+    eval: EvalConfig = field(default_factory=EvalConfig)
+    graph: dict[str, Any] = field(default_factory=dict)  # GraphParams overrides, checked there
+    planner: dict[str, Any] = field(default_factory=dict)  # planner-specific knobs, checked there
+
+
+def _check(tp: Any, value: Any, key: str) -> Any:
+    origin = typing.get_origin(tp)
+    if tp is Any:
+        return value
+    if origin in (typing.Union, types.UnionType):
+        args = typing.get_args(tp)
+        if value is None and type(None) in args:
+            return None
+        errors = []
+        for arg in args:
+            if arg is type(None):
+                continue
+            try:
+                return _check(arg, value, key)
+            except ConfigError as exc:
+                errors.append(str(exc))
+        raise ConfigError(errors[0] if errors else f"{key}: bad value {value!r}")
+    if origin is Literal:
+        choices = typing.get_args(tp)
+        if value not in choices:
+            raise ConfigError(f"{key}: {value!r} is not one of {', '.join(map(repr, choices))}")
+        return value
+    if origin is dict:
+        if not isinstance(value, dict):
+            raise ConfigError(f"{key}: expected a mapping, got {type(value).__name__}")
+        return dict(value)
+    if origin is list:
+        if not isinstance(value, list):
+            raise ConfigError(f"{key}: expected a list, got {type(value).__name__}")
+        (inner,) = typing.get_args(tp) or (Any,)
+        return [_check(inner, v, f"{key}[{i}]") for i, v in enumerate(value)]
+    if dataclasses.is_dataclass(tp):
+        return from_dict(tp, value, key)
+    if tp is bool:
+        if not isinstance(value, bool):
+            raise ConfigError(f"{key}: expected true/false, got {value!r}")
+        return value
+    if tp is int:
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise ConfigError(f"{key}: expected an integer, got {value!r}")
+        return value
+    if tp is float:
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise ConfigError(f"{key}: expected a number, got {value!r}")
+        return float(value)
+    if tp is str:
+        if not isinstance(value, str):
+            raise ConfigError(f"{key}: expected a string, got {value!r}")
+        return value
+    raise ConfigError(f"{key}: unsupported schema type {tp}")
+
+
+def from_dict(cls: type, data: Any, prefix: str = "") -> Any:
+    """Build dataclass `cls` from a mapping, rejecting unknown keys and wrong types."""
+    where = prefix or "config"
+    if data is None:
+        data = {}
+    if not isinstance(data, dict):
+        raise ConfigError(f"{where}: expected a mapping, got {type(data).__name__}")
+    hints = typing.get_type_hints(cls)
+    names = {f.name for f in dataclasses.fields(cls) if f.init}
+    kwargs = {}
+    for key, value in data.items():
+        full = f"{prefix}.{key}" if prefix else str(key)
+        if key not in names:
+            raise ConfigError(f"{full}: unknown key (expected one of: {', '.join(sorted(names))})")
+        kwargs[key] = _check(hints[key], value, full)
+    try:
+        return cls(**kwargs)
+    except (TypeError, ValueError) as exc:
+        raise ConfigError(f"{where}: {exc}") from exc
+
+
+def to_dict(obj: Any) -> dict:
+    return dataclasses.asdict(obj)
+
+
+def load_config(path: str | Path | None = None, overrides: dict | None = None) -> Config:
+    """The paper preset, updated by a YAML file and then by `overrides` (same nesting)."""
+    data: dict = {}
+    if path is not None:
+        p = Path(path)
+        try:
+            loaded = yaml.safe_load(p.read_text())
+        except OSError as exc:
+            raise ConfigError(f"{p}: cannot read config ({exc.strerror or exc})") from exc
+        except yaml.YAMLError as exc:
+            raise ConfigError(f"{p}: not valid YAML ({exc})") from exc
+        if loaded is not None and not isinstance(loaded, dict):
+            raise ConfigError(f"{p}: a config file must hold a mapping at the top level")
+        data = loaded or {}
+    for section, values in (overrides or {}).items():
+        if isinstance(values, dict) and isinstance(data.get(section), dict):
+            data[section] = {**data[section], **values}
+        else:
+            data[section] = values
+    try:
+        return from_dict(Config, data)
+    except ConfigError as exc:
+        raise ConfigError(f"{path}: {exc}" if path else str(exc)) from None

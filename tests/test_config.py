@@ -1,0 +1,47 @@
+import pytest
+
+from ir2swarm.config import Config, ConfigError, load_config
+
+
+def test_default_preset_file_matches_the_code_defaults(tmp_path):
+    from pathlib import Path
+
+    cfg = load_config(Path(__file__).parent.parent / "configs" / "default.yaml")
+    assert cfg == Config()
+    assert cfg.comms.p_t == -20.0 and cfg.sim.sensor_range == 80
+
+
+@pytest.mark.parametrize(
+    "text, key",
+    [
+        ("sim:\n  sensor_rnage: 40\n", "sim.sensor_rnage"),
+        ("sim:\n  sensor_range: forty\n", "sim.sensor_range"),
+        ("sim:\n  sensor_range: 4.5\n", "sim.sensor_range"),
+        ("comms:\n  model: telepathy\n", "comms.model"),
+        ("comms:\n  loss: true\n", "comms.loss"),
+        ("simulation: {}\n", "simulation"),
+        ("- a\n- b\n", "top level"),
+    ],
+)
+def test_bad_keys_and_types_name_the_key(tmp_path, text, key):
+    path = tmp_path / "bad.yaml"
+    path.write_text(text)
+    with pytest.raises(ConfigError, match=key.replace(".", r"\.")):
+        load_config(path)
+
+
+def test_overrides_and_optional_values(tmp_path):
+    path = tmp_path / "c.yaml"
+    path.write_text("comms:\n  model: proximity\n  range: 30\n  bandwidth_bytes_per_tick: 512\n")
+    cfg = load_config(path, overrides={"sim": {"n_robots": 5}})
+    assert cfg.comms.model == "proximity" and cfg.comms.range == 30.0
+    assert cfg.comms.bandwidth_bytes_per_tick == 512 and cfg.sim.n_robots == 5
+
+
+def test_unreadable_and_invalid_yaml_are_config_errors(tmp_path):
+    with pytest.raises(ConfigError, match="cannot read"):
+        load_config(tmp_path / "missing.yaml")
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("sim: [unclosed\n")
+    with pytest.raises(ConfigError, match="not valid YAML"):
+        load_config(bad)
