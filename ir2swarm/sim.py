@@ -44,6 +44,8 @@ class Robot:
     belief: Belief
     distance: float = 0.0
     collisions: int = 0
+    sensed: Optional[np.ndarray] = None  # bool [H, W]: cells this robot observed itself
+    sensed_free: int = 0  # free cells among them (its own share of the exploration work)
     intent: dict = field(default_factory=dict)  # what this robot's planner shares with teammates
     teammates: dict[int, TeammateRecord] = field(default_factory=dict)
     last_contact: dict[int, int] = field(default_factory=dict)  # step of last direct/multi-hop link
@@ -95,7 +97,8 @@ class Simulator:
         self.lidar = Lidar(gt.free, self.cfg.sensor_range)
         cells = gt.start_cells()
         pick = self.rng.choice(len(cells), size=n, replace=len(cells) < n)
-        self.robots = [Robot(i, cells[k].copy(), Belief(gt.shape)) for i, k in enumerate(pick)]
+        self.robots = [Robot(i, cells[k].copy(), Belief(gt.shape), sensed=np.zeros(gt.shape, dtype=bool))
+                       for i, k in enumerate(pick)]
         self.synced = np.zeros((n, n), dtype=np.int64)
         self.step_count = 0
         # The relative start positions are known to everybody (paper, problem formulation).
@@ -166,11 +169,21 @@ class Simulator:
     def sense(self, robot_id: int) -> int:
         r = self.robots[robot_id]
         rows, cols, occ = self.lidar.scan(r.position)
+        self._count_sensed(r, rows, cols, occ)
         return r.belief.observe(rows, cols, occ)
+
+    def _count_sensed(self, r: Robot, rows, cols, occ) -> None:
+        flat = rows.astype(np.int64) * self.gt.shape[1] + cols
+        seen = r.sensed.reshape(-1)
+        fresh = ~seen[flat]
+        r.sensed_free += int(np.count_nonzero(fresh & ~occ))
+        seen[flat] = True
 
     def apply_scan(self, robot_id: int, rows, cols, occupied) -> int:
         """Fold in a scan made outside the simulator (e.g. by a real robot)."""
-        return self.robots[robot_id].belief.observe(np.asarray(rows), np.asarray(cols), np.asarray(occupied, bool))
+        rows, cols, occupied = np.asarray(rows), np.asarray(cols), np.asarray(occupied, bool)
+        self._count_sensed(self.robots[robot_id], rows, cols, occupied)
+        return self.robots[robot_id].belief.observe(rows, cols, occupied)
 
     def communicate(self) -> tuple[np.ndarray, list[list[int]], int]:
         positions = np.stack([r.position for r in self.robots]).astype(np.float64)
