@@ -1,0 +1,136 @@
+"""Observation builder: features on a hand-built corridor, map-surplus values, masks, ablation."""
+
+from dataclasses import dataclass
+
+import numpy as np
+import pytest
+
+from ir2swarm.belief import FREE, OCCUPIED, UNKNOWN
+from ir2swarm.graph import GraphParams, HierarchicalGraph
+from ir2swarm.observation import FEATURES, ObservationParams, build_observation
+
+S_MIN = 0.1
+OBS = ObservationParams(coord_scale=1 / 200, surplus_min_delta=100, surplus_scale=0.01, surplus_min_value=S_MIN)
+SURPLUS = FEATURES.index("map_surplus")
+POSITION = FEATURES.index("position")
+
+
+@dataclass
+class Mate:
+    position: tuple | None
+    explored_cells: int | None
+
+
+def corridor(frontier_at: int | None = None):
+    """A 5-cell-wide straight corridor, fully known; lattice nodes at x = 10, 30, ..., 190 (y = 10).
+    k=5 keeps only the 4-neighbour stencil, so the graph is a chain along the corridor."""
+    h, w = 21, 201
+    grid = np.full((h, w), OCCUPIED, np.uint8)
+    grid[8:13, 1:200] = FREE
+    frontier = np.zeros((h, w), bool)
+    if frontier_at is not None:  # open the corridor's end to the unknown
+        grid[8:13, frontier_at + 1 :] = UNKNOWN
+        frontier[8:13, frontier_at] = True
+    p = GraphParams(node_spacing=20, k_neighbors=5, local_half=200, frontier_pool=1, utility_range=45,
+                    prune_every=0, merge_every=0)
+    g = HierarchicalGraph((h, w), p)
+    return g, grid, frontier
+
+
+def observe(teammates, own=1000, map_surplus=True, robot=(10, 10), visited=()):
+    g, grid, frontier = corridor()
+    g.update(grid, frontier, robot, {k: t.position for k, t in teammates.items()})
+    return g, build_observation(g, robot, teammates, own, visited, OBS, map_surplus=map_surplus)
+
+
+def test_corridor_is_a_chain():
+    g, obs = observe({})
+    assert obs.node_xy[:, 0].tolist() == list(range(10, 200, 20)) and (obs.node_xy[:, 1] == 10).all()
+    n = len(obs.node_ids)
+    expected = np.eye(n, dtype=bool) | np.eye(n, k=1, dtype=bool) | np.eye(n, k=-1, dtype=bool)
+    assert np.array_equal(obs.adjacency, expected)
+
+
+def test_map_surplus_rises_linearly_toward_the_teammate():
+    # dM = 1000 - 500 = 500 cells -> dM' = 5; path 10 -> 190 has length d_k = 180
+    g, obs = observe({1: Mate((190, 10), 500)})
+    x = obs.node_xy[:, 0]
+    d = x - 10.0
+    expected = d * (5.0 - S_MIN) / 180.0 + S_MIN
+    assert np.allclose(obs.features[:, SURPLUS], expected, atol=1e-6)
+    assert obs.features[0, SURPLUS] == pytest.approx(S_MIN) and obs.features[-1, SURPLUS] == pytest.approx(5.0)
+
+
+def test_map_surplus_takes_the_max_over_overlapping_paths():
+    # teammate 1 at the far end (dM' = 5), teammate 2 half way (dM' = 8, d_k = 100)
+    g, obs = observe({1: Mate((190, 10), 500), 2: Mate((110, 10), 200)})
+    d = obs.node_xy[:, 0] - 10.0
+    far = d * (5.0 - S_MIN) / 180.0 + S_MIN
+    mid = np.where(d <= 100, d * (8.0 - S_MIN) / 100.0 + S_MIN, 0.0)
+    assert np.allclose(obs.features[:, SURPLUS], np.maximum(far, mid), atol=1e-6)
+    assert (mid[d <= 100] > far[d <= 100]).any() and (far[d > 100] > 0).all()
+
+
+def test_map_surplus_is_zero_below_the_minimum_difference_or_without_a_position():
+    _, obs = observe({1: Mate((190, 10), 950)})  # dM = 50 < dM_min = 100
+    assert not obs.features[:, SURPLUS].any()
+    _, obs = observe({1: Mate(None, 0)})  # position unknown: no path, no indicator
+    assert not obs.features[:, SURPLUS].any()
+    assert (obs.features[:, POSITION] == np.where(np.arange(len(obs.node_ids)) == obs.current_index, -1, 0)).all()
+    _, obs = observe({1: Mate((190, 10), None)})  # explored count unknown
+    assert not obs.features[:, SURPLUS].any()
+
+
+def test_ablation_switch_zeroes_only_the_surplus_feature():
+    mates = {1: Mate((190, 10), 500)}
+    _, on = observe(mates)
+    _, off = observe(mates, map_surplus=False)
+    assert on.features[:, SURPLUS].any() and not off.features[:, SURPLUS].any()
+    keep = [i for i in range(len(FEATURES)) if i != SURPLUS]
+    assert np.array_equal(on.features[:, keep], off.features[:, keep])
+
+
+def test_position_indicator_guidepost_and_coordinates():
+    visited = [10 * 201 + 10, 10 * 201 + 50]  # node ids are y * W + x
+    g, obs = observe({1: Mate((130, 11), 990), 2: Mate((70, 9), 990)}, robot=(30, 10), visited=visited)
+    x = obs.node_xy[:, 0]
+    assert obs.node_xy[obs.current_index].tolist() == [30, 10]
+    pos = obs.features[:, POSITION]
+    assert pos[x == 30] == -1 and pos[x == 130] == 1 and pos[x == 70] == 1
+    assert np.count_nonzero(pos) == 3
+    guide = obs.features[:, FEATURES.index("guidepost")]
+    assert guide[np.isin(x, [10, 50])].all() and guide.sum() == 2
+    assert np.allclose(obs.features[:, 0], x / 200) and np.allclose(obs.features[:, 1], 10 / 200)
+
+
+def test_teammate_on_the_own_node_stays_minus_one():
+    _, obs = observe({1: Mate((10, 10), 990)})
+    assert obs.features[obs.current_index, POSITION] == -1 and np.count_nonzero(obs.features[:, POSITION]) == 1
+
+
+def test_action_set_is_current_node_then_neighbours_padded():
+    g, obs = observe({}, robot=(70, 10))
+    k = g.params.k_neighbors
+    assert obs.neighbor_indices.shape == (k,) and obs.neighbor_mask.shape == (k,)
+    valid = obs.neighbor_indices[obs.neighbor_mask]
+    assert valid[0] == obs.current_index
+    assert sorted(obs.node_xy[valid[1:], 0].tolist()) == [50, 90]
+    assert (obs.neighbor_indices[~obs.neighbor_mask] == -1).all()
+    assert obs.adjacency[obs.current_index, valid].all()
+
+
+def test_utility_feature_counts_visible_frontier_cells():
+    g, grid, frontier = corridor(frontier_at=150)
+    g.update(grid, frontier, (10, 10))
+    obs = build_observation(g, (10, 10), {}, 0, (), ObservationParams(utility_scale=1.0))
+    util = dict(zip(obs.node_xy[:, 0].tolist(), obs.features[:, FEATURES.index("utility")].tolist()))
+    # the corridor is unknown past x=150; its 5 frontier cells are within 45 cells of x = 110..150
+    assert util == {10: 0, 30: 0, 50: 0, 70: 0, 90: 0, 110: 5, 130: 5, 150: 5}
+
+
+def test_default_scales_follow_the_map():
+    g, grid, frontier = corridor()
+    g.update(grid, frontier, (10, 10))
+    obs = build_observation(g, (10, 10), {}, 0, ())
+    assert np.allclose(obs.features[:, 0], obs.node_xy[:, 0] / 201)
+    assert obs.features.dtype == np.float32
