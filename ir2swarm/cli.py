@@ -42,12 +42,9 @@ def build_parser() -> argparse.ArgumentParser:
     bench.add_argument("--seed", type=int, default=0)
     bench.set_defaults(func=_bench)
 
-    try:
-        from ir2swarm.eval import cli as eval_cli
-    except ImportError:  # the evaluation harness is optional at import time for `maps`/`bench`
-        eval_cli = None
-    if eval_cli is not None:
-        eval_cli.register(sub)
+    from ir2swarm.eval import cli as eval_cli
+
+    eval_cli.register(sub)
     return parser
 
 

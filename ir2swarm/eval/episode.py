@@ -1,0 +1,80 @@
+"""One evaluation episode: a simulator, one planner per robot, the metrics of the paper's tables."""
+
+from __future__ import annotations
+
+import statistics
+import time
+from typing import Callable
+
+import numpy as np
+
+from ir2swarm.config import Config
+from ir2swarm.maps import GroundTruth
+from ir2swarm.planners import make_planner
+from ir2swarm.planners.base import Planner, RobotView
+from ir2swarm.sim import Simulator, StepInfo
+
+
+def views(sim: Simulator, info: StepInfo) -> list[RobotView]:
+    comp_of = {m: comp for comp in info.components for m in comp}
+    return [
+        RobotView(r.id, len(sim.robots), sim.step_count, r.position.copy(), r.belief, r.teammates,
+                  [m for m in comp_of[r.id] if m != r.id], r.distance)
+        for r in sim.robots
+    ]
+
+
+def exchange(planners: list[Planner], info: StepInfo) -> None:
+    """Connected planners share their bulky state (graphs) over the live component."""
+    for comp in info.components:
+        for i in comp:
+            for j in comp:
+                if i != j:
+                    payload = planners[j].share(i)
+                    if payload is not None:
+                        planners[i].receive(j, payload)
+
+
+def run_episode(gt: GroundTruth, planner: str, cfg: Config, seed: int,
+                on_step: Callable[[Simulator, StepInfo], None] | None = None) -> dict:
+    sim = Simulator(cfg.sim, cfg.comms)
+    info = sim.reset(gt, seed=seed)
+    n = len(sim.robots)
+    rngs = [np.random.default_rng(s) for s in np.random.SeedSequence(seed).spawn(n)]
+    planners = [make_planner(planner, i, n, gt.shape, cfg.planner, rngs[i], graph=cfg.graph) for i in range(n)]
+    plan_ms: list[float] = []
+    connected_pairs = []
+    while not (info.done or info.truncated):
+        exchange(planners, info)
+        targets, intents = [], []
+        for p, view in zip(planners, views(sim, info)):
+            t0 = time.perf_counter()
+            d = p.decide(view)
+            plan_ms.append((time.perf_counter() - t0) * 1e3)
+            targets.append(d.target)
+            intents.append(d.intent)
+        info = sim.step(targets, intents)
+        if n > 1:
+            linked = sum(len(c) * (len(c) - 1) // 2 for c in info.components)
+            connected_pairs.append(linked / (n * (n - 1) // 2))
+        if on_step is not None:
+            on_step(sim, info)
+    distance = [round(r.distance, 2) for r in sim.robots]
+    explored = [round(100.0 * e, 3) for e in info.explored]
+    # The paper's map-area stdev measures how evenly the work was shared: the spread of the share
+    # of the map each robot sensed itself (merged beliefs are all ~100% on success).
+    explored_self = [round(100.0 * r.sensed_free / gt.free_count, 3) for r in sim.robots]
+    return {
+        "map": gt.name,
+        "seed": seed,
+        "success": bool(info.done),
+        "steps": info.step,
+        "distance": distance,
+        "distance_max": max(distance),
+        "explored": explored,
+        "explored_self": explored_self,
+        "map_area_std": float(np.std(explored_self)),
+        "plan_ms": statistics.median(plan_ms) if plan_ms else 0.0,
+        "connected_fraction": float(np.mean(connected_pairs)) if connected_pairs else 1.0,
+        "collisions": sum(r.collisions for r in sim.robots),
+    }

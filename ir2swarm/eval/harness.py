@@ -1,0 +1,128 @@
+"""Evaluation harness: a batch of episodes, in parallel across processes, deterministic for a seed.
+
+Each episode gets its own map and seed derived from (seed, episode index) alone, and results are
+ordered by index, so the JSON is identical for any number of workers.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import statistics
+import sys
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from multiprocessing import get_context
+from pathlib import Path
+
+import numpy as np
+
+from ir2swarm.config import Config, ConfigError, from_dict
+from ir2swarm.eval.episode import run_episode
+from ir2swarm.maps import KINDS, MapError, generate, load_map, load_map_folder
+
+
+def episode_seed(seed: int, index: int) -> int:
+    return int(np.random.SeedSequence([seed, index]).generate_state(1)[0])
+
+
+def episode_specs(cfg: Config) -> list[dict]:
+    ev = cfg.eval
+    if (ev.maps is None) == (ev.kind is None):
+        raise ConfigError("eval: give exactly one of --maps DIR or --kind K")
+    if ev.episodes < 1:
+        raise ConfigError(f"eval.episodes: must be >= 1, got {ev.episodes}")
+    if ev.kind is not None and ev.kind not in KINDS:
+        raise ConfigError(f"eval.kind: {ev.kind!r} is not one of {', '.join(KINDS)}")
+    files = load_map_folder(ev.maps) if ev.maps is not None else None
+    specs = []
+    for i in range(ev.episodes):
+        seed = episode_seed(ev.seed, i)
+        if files is not None:
+            specs.append({"index": i, "path": str(files[i % len(files)]), "seed": seed})
+        else:
+            specs.append({"index": i, "kind": ev.kind, "map_seed": seed, "seed": seed})
+    return specs
+
+
+def _run_spec(spec: dict, cfg_dict: dict) -> dict:
+    cfg = from_dict(Config, cfg_dict)
+    gt = load_map(spec["path"]) if "path" in spec else generate(spec["kind"], spec["map_seed"])
+    result = run_episode(gt, cfg.eval.planner, cfg, spec["seed"])
+    result["index"] = spec["index"]
+    return result
+
+
+def summarize(episodes: list[dict]) -> dict:
+    if not episodes:
+        return {"episodes": 0}
+    ok = [e for e in episodes if e["success"]]
+    dmax = [e["distance_max"] for e in episodes]
+    d_ok = [e["distance_max"] for e in ok]
+    return {
+        "episodes": len(episodes),
+        "success_rate": len(ok) / len(episodes),
+        "steps_mean": statistics.fmean(e["steps"] for e in episodes),
+        "distance_max_mean": statistics.fmean(dmax),
+        "distance_max_std": statistics.pstdev(dmax),
+        "distance_max_mean_success": statistics.fmean(d_ok) if d_ok else None,
+        "distance_max_std_success": statistics.pstdev(d_ok) if d_ok else None,
+        "map_area_std_mean": statistics.fmean(e["map_area_std"] for e in episodes),
+        "connected_fraction_mean": statistics.fmean(e["connected_fraction"] for e in episodes),
+        "plan_ms_median": statistics.median(e["plan_ms"] for e in episodes),
+        "collisions": sum(e.get("collisions", 0) for e in episodes),
+    }
+
+
+def run_eval(cfg: Config, progress: bool = True) -> dict:
+    specs = episode_specs(cfg)
+    cfg_dict = dataclasses.asdict(cfg)
+    workers = max(1, min(cfg.eval.workers, len(specs)))
+    results: list[dict] = []
+    bar = _progress(len(specs), f"{cfg.eval.planner}", progress)
+    if workers == 1:
+        for spec in specs:
+            results.append(_run_spec(spec, cfg_dict))
+            bar.update(1)
+    else:
+        # spawn: no inherited locks or threads (torch, OpenCV) in the workers
+        with ProcessPoolExecutor(workers, mp_context=get_context("spawn")) as pool:
+            futures = [pool.submit(_run_spec, spec, cfg_dict) for spec in specs]
+            for fut in as_completed(futures):
+                results.append(fut.result())
+                bar.update(1)
+    bar.close()
+    results.sort(key=lambda e: e["index"])
+    return {"planner": cfg.eval.planner, "config": cfg_dict, "summary": summarize(results), "episodes": results}
+
+
+class _NoBar:
+    def update(self, n):
+        pass
+
+    def close(self):
+        pass
+
+
+def _progress(total: int, desc: str, enabled: bool):
+    if not enabled:
+        return _NoBar()
+    from tqdm import tqdm
+
+    return tqdm(total=total, desc=desc, unit="ep", file=sys.stderr, dynamic_ncols=True)
+
+
+def load_result(path: str | Path) -> dict:
+    import json
+
+    p = Path(path)
+    try:
+        data = json.loads(p.read_text())
+    except OSError as exc:
+        raise ConfigError(f"{p}: cannot read ({exc.strerror or exc})") from exc
+    except ValueError as exc:
+        raise ConfigError(f"{p}: not an evaluation JSON ({exc})") from exc
+    if not isinstance(data, dict) or "summary" not in data or "episodes" not in data:
+        raise ConfigError(f"{p}: not an evaluation JSON (needs 'summary' and 'episodes')")
+    return data
+
+
+__all__ = ["run_eval", "summarize", "episode_specs", "load_result", "MapError"]

@@ -1,0 +1,33 @@
+"""Planners behind one interface (`ir2swarm.planners.base.Planner`), looked up by name."""
+
+from __future__ import annotations
+
+import importlib
+
+import numpy as np
+
+from ir2swarm.planners.base import Decision, Planner, RobotView
+
+# name -> "module:Class"; imported on demand so a planner's heavy dependencies load only when used
+REGISTRY = {
+    "nearest": "ir2swarm.planners.nearest:NearestFrontierPlanner",
+    "pursuit": "ir2swarm.planners.pursuit:PursuitPlanner",
+    "preplanned": "ir2swarm.planners.preplanned:PreplannedPlanner",
+}
+
+
+def planner_class(name: str) -> type[Planner]:
+    if name not in REGISTRY:
+        from ir2swarm.config import ConfigError
+
+        raise ConfigError(f"planner: unknown planner {name!r} (available: {', '.join(sorted(REGISTRY))})")
+    module, cls = REGISTRY[name].split(":")
+    return getattr(importlib.import_module(module), cls)
+
+
+def make_planner(name: str, robot_id: int, n_robots: int, map_shape, params: dict | None = None,
+                 rng: np.random.Generator | None = None, graph: dict | None = None) -> Planner:
+    return planner_class(name)(robot_id, n_robots, map_shape, params or {}, rng, graph=graph or {})
+
+
+__all__ = ["Decision", "Planner", "RobotView", "REGISTRY", "make_planner", "planner_class"]

@@ -1,0 +1,161 @@
+"""What every graph-based planner shares: keeping the robot's hierarchical graph current, swapping
+global graphs with connected teammates, and moving one graph edge per decision (the IR2 action
+space: the next waypoint is a neighbour of the current node).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from scipy.sparse import csr_matrix
+from scipy.sparse.csgraph import dijkstra
+
+from ir2swarm.belief import FREE
+from ir2swarm.graph import CombinedGraph, GraphParams, HierarchicalGraph, segments_clear
+from ir2swarm.planners.base import Planner, RobotView
+
+SQRT2 = float(np.sqrt(2.0))
+
+
+class GraphPlanner(Planner):
+    def __init__(self, robot_id, n_robots, map_shape, params=None, rng=None, graph=None):
+        super().__init__(robot_id, n_robots, map_shape, params, rng, graph)
+        self.graph = HierarchicalGraph(map_shape, GraphParams.for_map(map_shape, **self.graph_overrides))
+        self._belief_version = 0
+        self._sent: dict[int, int] = {}  # peer -> our global-graph version it has
+        self.visited: set[int] = set()  # node ids this robot stood on (the guidepost feature)
+        self.route: list[tuple[int, int]] = []  # committed waypoints, current position first
+
+    # -- graph upkeep ------------------------------------------------------------------------------
+    def refresh(self, view: RobotView) -> CombinedGraph:
+        """Fold the belief's changes since the last decision into the graph; return the combined graph."""
+        b = view.belief
+        changed = b.delta_since(self._belief_version).indices if self._belief_version else None
+        self._belief_version = b.version
+        believed = {k: rec.position for k, rec in view.teammates.items()}
+        self.graph.update(b.grid, b.frontier, view.position, believed, changed_cells=changed)
+        self.visited.add(self.graph.node_id(view.position))
+        return self.graph.combined
+
+    def share(self, peer: int) -> Any:
+        since = self._sent.get(peer)
+        if since == self.graph.version:
+            return None
+        xy, edges = self.graph.export_global(since)
+        self._sent[peer] = self.graph.version
+        return {"nodes": xy, "edges": edges} if len(xy) else None
+
+    def receive(self, sender: int, payload: Any) -> None:
+        if payload:
+            self.graph.merge(np.asarray(payload["nodes"]), np.asarray(payload["edges"]))
+
+    def bridge_to_frontier(self, view: RobotView) -> bool:
+        """When the belief holds frontiers but no graph node sees one (typically a teammate's merged
+        map revealed them far outside our local box, or pruning dropped the way there), grow the
+        global graph along a grid path to the nearest frontier cell. Returns whether it grew."""
+        path = grid_path_to_nearest(view.belief, view.position)
+        if path is None or len(path) < 2:
+            return False
+        waypoints = string_pull(self.graph.free, path, self.graph.params.max_global_edge)
+        if len(waypoints) < 2:
+            return False
+        # A chain, not a `merge`: merging down-samples the waypoints onto held nodes, re-routing the
+        # bridge through segments nobody checked.
+        self.graph.add_path(waypoints)
+        return True
+
+    def visited_ids(self) -> np.ndarray:
+        return np.fromiter(self.visited, dtype=np.int64, count=len(self.visited))
+
+    # -- moving ------------------------------------------------------------------------------------
+    def step_toward(self, g: CombinedGraph, pred: np.ndarray, source: int, goal: int, position) -> tuple[int, int] | None:
+        """Next waypoint on the way to node `goal`, following the route planned when this goal was
+        chosen. The graph is recomposed around the robot every step, and replanning the first edge
+        each time can flip between two routes of equal length; a committed route cannot (its edges
+        were clear in the belief, and known free cells stay free)."""
+        goal_xy = self.waypoint(g, goal)
+        here = (int(position[0]), int(position[1]))
+        if not (self.route and self.route[-1] == goal_xy and self.route[0] == here):
+            nodes = path_nodes(pred, source, goal)
+            if not nodes:
+                self.route = []
+                return None
+            self.route = [here] + [self.waypoint(g, i) for i in nodes[1:]]
+        if len(self.route) < 2:
+            return None
+        self.route = self.route[1:]
+        return self.route[0]
+
+    @staticmethod
+    def waypoint(g: CombinedGraph, index: int) -> tuple[int, int]:
+        return int(g.xy[index, 0]), int(g.xy[index, 1])
+
+
+def path_nodes(pred: np.ndarray, source: int, goal: int) -> list[int]:
+    """Node indices source -> goal from a Dijkstra predecessor row ([] when unreachable)."""
+    if goal == source:
+        return [source]
+    if pred[goal] < 0:
+        return []
+    out = [goal]
+    while out[-1] != source:
+        out.append(int(pred[out[-1]]))
+    return out[::-1]
+
+
+def grid_path_to_nearest(belief, start, targets: np.ndarray | None = None) -> np.ndarray | None:
+    """Shortest 8-connected path over known-free cells from `start` to the nearest target cell
+    (default: the frontier). (L, 2) xy cells, or None when no target is reachable. Costs one
+    Dijkstra over the free cells: meant for rare fallbacks, not every decision."""
+    free = belief.grid == FREE
+    h, w = free.shape
+    target_mask = belief.frontier if targets is None else targets
+    if not target_mask.any():
+        return None
+    ids = np.full(free.size, -1, dtype=np.int64)
+    flat_free = np.flatnonzero(free)
+    ids[flat_free] = np.arange(len(flat_free))
+    ys, xs = np.divmod(flat_free, w)
+    rows, cols, weights = [], [], []
+    for dy, dx, wgt in ((0, 1, 1.0), (1, 0, 1.0), (1, 1, SQRT2), (1, -1, SQRT2)):
+        ny, nx = ys + dy, xs + dx
+        ok = (ny < h) & (nx >= 0) & (nx < w)
+        ok[ok] = free[ny[ok], nx[ok]]
+        rows.append(ids[flat_free[ok]])
+        cols.append(ids[ny[ok] * w + nx[ok]])
+        weights.append(np.full(int(ok.sum()), wgt))
+    r, c, wv = np.concatenate(rows), np.concatenate(cols), np.concatenate(weights)
+    n = len(flat_free)
+    graph = csr_matrix((np.concatenate([wv, wv]), (np.concatenate([r, c]), np.concatenate([c, r]))), shape=(n, n))
+    sx, sy = int(start[0]), int(start[1])
+    source = ids[sy * w + sx]
+    if source < 0:
+        return None
+    dist, pred = dijkstra(graph, indices=int(source), return_predecessors=True)
+    goal_cells = np.flatnonzero(target_mask.reshape(-1) & free.reshape(-1))
+    goal_nodes = ids[goal_cells]
+    reach = np.isfinite(dist[goal_nodes])
+    if not reach.any():
+        return None
+    goal = int(goal_nodes[reach][np.argmin(dist[goal_nodes[reach]])])
+    chain = [goal]
+    while chain[-1] != source:
+        chain.append(int(pred[chain[-1]]))
+    cells = flat_free[np.array(chain[::-1])]
+    y, x = np.divmod(cells, w)
+    return np.stack([x, y], axis=1)
+
+
+def string_pull(free: np.ndarray, path: np.ndarray, max_len: float) -> np.ndarray:
+    """Few waypoints along `path` joined by straight segments through free cells (<= max_len)."""
+    out = [0]
+    i = 0
+    while i < len(path) - 1:
+        j = np.arange(i + 1, min(len(path), i + 1 + int(max_len)))
+        j = j[np.hypot(*(path[j] - path[i]).T) <= max_len]
+        clear = segments_clear(free, np.repeat(path[i : i + 1], len(j), axis=0), path[j])
+        nxt = int(j[np.flatnonzero(clear)[-1]]) if clear.any() else i + 1
+        out.append(nxt)
+        i = nxt
+    return path[out]

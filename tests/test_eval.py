@@ -1,0 +1,88 @@
+import json
+
+import pytest
+
+from ir2swarm.cli import main
+from ir2swarm.config import ConfigError, load_config
+from ir2swarm.eval.episode import run_episode
+from ir2swarm.eval.harness import run_eval
+from ir2swarm.maps import generate, save_png
+
+EPISODE_FIELDS = {"map", "success", "steps", "distance", "distance_max", "explored", "map_area_std", "plan_ms",
+                  "connected_fraction"}
+SUMMARY_FIELDS = {"success_rate", "steps_mean", "distance_max_mean", "distance_max_std", "plan_ms_median", "episodes"}
+
+
+@pytest.fixture(scope="module")
+def tiny_maps(tmp_path_factory):
+    folder = tmp_path_factory.mktemp("maps")
+    for i in range(3):
+        save_png(generate("hybrid", 40 + i, width=200, height=200), folder / f"img_{i + 1}.png")
+    return folder
+
+
+def tiny_config(folder, **eval_overrides):
+    return load_config(overrides={"sim": {"n_robots": 3, "max_steps": 120, "sensor_range": 40},
+                                  "comms": {"model": "proximity", "range": 60.0},
+                                  "eval": {"planner": "nearest", "maps": str(folder), "episodes": 3, "seed": 5,
+                                           **eval_overrides}})
+
+
+def strip_timing(episodes):
+    return [{k: v for k, v in e.items() if k != "plan_ms"} for e in episodes]
+
+
+def test_nearest_finishes_tiny_maps_and_reports_every_field(tiny_maps):
+    result = run_eval(tiny_config(tiny_maps), progress=False)
+    assert SUMMARY_FIELDS <= set(result["summary"])
+    assert len(result["episodes"]) == 3
+    for ep in result["episodes"]:
+        assert EPISODE_FIELDS <= set(ep)
+        assert ep["success"] and ep["steps"] < 120
+        assert len(ep["distance"]) == 3 and ep["distance_max"] == max(ep["distance"]) > 0
+        assert min(ep["explored"]) >= 99.0
+        assert 0.0 <= ep["connected_fraction"] <= 1.0 and ep["plan_ms"] > 0
+    assert result["summary"]["success_rate"] == 1.0
+
+
+def test_results_do_not_depend_on_the_number_of_workers(tiny_maps):
+    one = run_eval(tiny_config(tiny_maps, workers=1, episodes=2), progress=False)
+    two = run_eval(tiny_config(tiny_maps, workers=2, episodes=2), progress=False)
+    assert strip_timing(one["episodes"]) == strip_timing(two["episodes"])
+    other_seed = run_eval(tiny_config(tiny_maps, workers=1, episodes=2, seed=6), progress=False)
+    assert strip_timing(other_seed["episodes"]) != strip_timing(one["episodes"])
+
+
+def test_map_area_std_measures_the_split_of_the_work():
+    gt = generate("hybrid", 44, width=200, height=200)
+    cfg = load_config(overrides={"sim": {"n_robots": 2, "max_steps": 120, "sensor_range": 40},
+                                 "comms": {"model": "proximity", "range": 60.0}})
+    ep = run_episode(gt, "nearest", cfg, seed=1)
+    assert ep["success"] and len(ep["explored_self"]) == 2
+    assert sum(ep["explored_self"]) >= 99.0  # together they sensed the map
+    assert ep["map_area_std"] == pytest.approx(abs(ep["explored_self"][0] - ep["explored_self"][1]) / 2, abs=1e-6)
+
+
+def test_cli_eval_and_compare_write_json_table_and_chart(tiny_maps, tmp_path, capsys):
+    out = tmp_path / "nearest.json"
+    code = main(["eval", "--planner", "nearest", "--maps", str(tiny_maps), "--episodes", "2", "--robots", "2",
+                 "--max-steps", "120", "--comms", "proximity", "--comms-range", "60", "--seed", "1",
+                 "--no-progress", "--json", str(out)])
+    assert code == 0 and json.loads(out.read_text())["summary"]["episodes"] == 2
+    png = tmp_path / "cmp.png"
+    assert main(["eval", "compare", str(out), str(out), "--png", str(png)]) == 0
+    text = capsys.readouterr().out
+    assert "S(%)" in text and text.count("nearest") >= 2
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_eval_input_errors_are_clear(tiny_maps, tmp_path, capsys):
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("eval:\n  episodez: 3\n")
+    assert main(["eval", "--config", str(bad), "--kind", "hybrid"]) == 2
+    assert "eval.episodez" in capsys.readouterr().err
+    with pytest.raises(ConfigError, match="exactly one"):
+        run_eval(load_config(overrides={"eval": {"planner": "nearest"}}), progress=False)
+    assert main(["eval", "compare", str(bad)]) == 2
+    with pytest.raises(ConfigError, match="unknown planner"):
+        run_eval(tiny_config(tiny_maps, planner="ir2"), progress=False)
