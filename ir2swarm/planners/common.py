@@ -13,6 +13,7 @@ from scipy.sparse.csgraph import dijkstra
 
 from ir2swarm.belief import FREE
 from ir2swarm.graph import CombinedGraph, GraphParams, HierarchicalGraph, segments_clear
+from ir2swarm.graph.combined import walk as path_nodes  # node indices source -> goal ([] if unreachable)
 from ir2swarm.planners.base import Planner, RobotView
 
 SQRT2 = float(np.sqrt(2.0))
@@ -90,18 +91,6 @@ class GraphPlanner(Planner):
     @staticmethod
     def waypoint(g: CombinedGraph, index: int) -> tuple[int, int]:
         return int(g.xy[index, 0]), int(g.xy[index, 1])
-
-
-def path_nodes(pred: np.ndarray, source: int, goal: int) -> list[int]:
-    """Node indices source -> goal from a Dijkstra predecessor row ([] when unreachable)."""
-    if goal == source:
-        return [source]
-    if pred[goal] < 0:
-        return []
-    out = [goal]
-    while out[-1] != source:
-        out.append(int(pred[out[-1]]))
-    return out[::-1]
 
 
 def grid_path_to_nearest(belief, start, targets: np.ndarray | None = None) -> np.ndarray | None:
