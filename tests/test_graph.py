@@ -427,6 +427,9 @@ def test_cells_turning_occupied_remove_nodes_and_edges():
     assert g.node_id((45, 25)) in g.globals
     merged = grid.copy()
     merged[20:30, 30:40] = OCCUPIED  # a teammate saw an obstacle where we thought it free
+    early = copy.deepcopy(g)  # a rebuild on the new belief drops the blocked edge as well
+    early.rebuild(merged, frontier)
+    _assert_edges_clear(early, "rebuild on a belief that lost cells")
     g.update(merged, frontier, (25, 15), changed=(30, 20, 40, 30))
     # the only global edge crossed the new obstacle: dropping it may split the global graph,
     # but the dense graph still joins the two visited cells
@@ -478,3 +481,59 @@ def test_add_path_and_incoming_merge(explored):
     assert _global_state(a) == _global_state(b)
     assert global_components(a) == 1
     assert a.teammates == b.teammates  # records with .position and bare positions are the same
+
+
+# -- every edge in line of sight, whatever the sequence of operations ------------------------------
+def _assert_edges_clear(g: HierarchicalGraph, what: str) -> None:
+    """Every global and combined edge passes the conservative check against g's own known-free
+    cells: a robot following any of them never enters a cell it does not know to be free."""
+    gg, free = g.globals, g.free
+    e = gg.edges()
+    if len(e):
+        ok = segments_clear(free, gg.xy(e[:, 0]), gg.xy(e[:, 1]))
+        assert ok.all(), f"{what}: global edges {gg.xy(e[~ok][:3].ravel()).tolist()} not clear"
+    c = g.combined
+    coo = c.adjacency.tocoo()
+    up = coo.row < coo.col
+    ok = segments_clear(free, c.xy[coo.row[up]], c.xy[coo.col[up]])
+    assert ok.all(), f"{what}: combined edges {c.xy[coo.row[up][~ok][:3]].tolist()} -> " \
+                     f"{c.xy[coo.col[up][~ok][:3]].tolist()} not clear"
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2, 3])
+def test_every_edge_stays_clear_through_merges_sparsify_and_prune(seed):
+    # Beliefs are shared only between robots that meet (short range), so the graphs that get
+    # merged were built on beliefs other than the receiver's. Each round every robot updates, then
+    # a random mix of full and delta merges from any teammate, sparsify and prune follows.
+    n, size = 4, 300
+    gt = generate("hybrid", 100 + seed, width=size, height=size)
+    sim = Simulator(SimConfig(n_robots=n, max_steps=10_000), CommsConfig(model="proximity", range=25))
+    sim.reset(gt, seed=seed)
+    params = GraphParams(node_spacing=12, local_half=60, utility_range=50, frontier_pool=2, max_global_edge=100,
+                         offshoot_max_radius=60, merge_every=3, prune_every=7)
+    graphs = [HierarchicalGraph(gt.shape, params) for _ in range(n)]
+    seen, sent = [0] * n, [[None] * n for _ in range(n)]
+    rng = np.random.default_rng(seed)
+    for step in range(40):
+        targets = []
+        for r, g in zip(sim.robots, graphs):
+            cells = r.belief.delta_since(seen[r.id]).indices if seen[r.id] else None
+            seen[r.id] = r.belief.version
+            g.update(r.belief.grid, r.belief.frontier, r.position,
+                     {k: t.position for k, t in r.teammates.items()}, changed_cells=cells)
+            _assert_edges_clear(g, f"step {step} robot {r.id} update")
+            for j in rng.permutation(n).tolist():
+                if j == r.id or rng.random() < 0.4:
+                    continue
+                since = sent[r.id][j] if rng.random() < 0.7 else None
+                g.merge(*graphs[j].export_global(since))
+                sent[r.id][j] = graphs[j].version
+                _assert_edges_clear(g, f"step {step} robot {r.id} merge of {j}")
+            if rng.random() < 0.3:
+                g._sparsify()
+                _assert_edges_clear(g, f"step {step} robot {r.id} sparsify")
+            if rng.random() < 0.2:
+                g.prune()
+                _assert_edges_clear(g, f"step {step} robot {r.id} prune")
+            targets.append(_drive(g, r.position, rng))
+        sim.step(targets)

@@ -103,6 +103,9 @@ class HierarchicalGraph:
         """Forget every cache and recompute from the belief (global graph and positions kept)."""
         self._reset_caches()
         self._absorb(grid, frontier, None)
+        # the caches start from an empty belief, so no cell counts as lost: check the kept global
+        # graph against the new one here (a no-op when it is the belief of the last update)
+        self._drop_blocked_globals()
         return self.combined
 
     def merge(self, nodes_xy: np.ndarray, edges: np.ndarray | None = None) -> list[int]:

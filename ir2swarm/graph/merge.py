@@ -54,16 +54,23 @@ def merge_incoming(gg: GlobalGraph, nodes_xy: np.ndarray, edges: np.ndarray | No
     if edges is not None and len(edges):
         edges = np.asarray(edges, dtype=np.int64).reshape(-1, 2)
         edges = edges[usable[edges].all(1)]
-        ok = _edges_ok(gg, rep[edges], free, max_edge) | (rep[edges[:, 0]] == rep[edges[:, 1]])
+        first = rep[edges]  # each edge between the first representatives of its ends
+        ok = _edges_ok(gg, first, free, max_edge) | (first[:, 0] == first[:, 1])
         # an edge lost to down-sampling keeps its dropped ends after all
         for i in np.unique(edges[~ok]):
             if rep[i] != own[i]:
                 gg.add_node(int(own[i]))
                 rep[i] = own[i]
                 added.append(int(own[i]))
-        retry = ~ok
-        ok[retry] = _edges_ok(gg, rep[edges[retry]], free, max_edge)
-        for u, v in rep[edges[ok]].tolist():
+        # A restored end re-maps every edge at it, also those that were clear (or collapsed onto
+        # one node) between the first representatives: check each moved edge as it will be added.
+        # One that was clear before but is not now stays between its first representatives.
+        last = rep[edges]
+        moved = (last != first).any(1)
+        clear = ok & ~moved
+        clear[moved] = _edges_ok(gg, last[moved], free, max_edge)
+        before = ok & moved & ~clear & (first[:, 0] != first[:, 1])
+        for u, v in np.concatenate([last[clear], first[before]]).tolist():
             if u != v:
                 gg.add_edge(u, v)
     gg.connect_knn(added, free, k, max_edge)
