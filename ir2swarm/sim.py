@@ -23,6 +23,7 @@ import numpy as np
 from ir2swarm.belief import Belief, decode_delta, encode_delta
 from ir2swarm.comms import Channel, LinkImpairments, components, make_model
 from ir2swarm.config import CommsConfig, SimConfig
+from ir2swarm.geometry import segments_clear
 from ir2swarm.maps import GroundTruth
 from ir2swarm.sensing import Lidar
 
@@ -146,18 +147,21 @@ class Simulator:
         return r.position
 
     def segment_end(self, start: np.ndarray, target: np.ndarray) -> np.ndarray:
+        """Where a straight drive from start toward target ends: the target if the segment is clear
+        (the same line-of-sight rule the graph uses for its edges, so a planned edge never collides),
+        else the farthest cell along the way that a clear segment reaches."""
         free = self.gt.free
         h, w = free.shape
-        steps = int(np.ceil(2 * max(abs(int(target[0] - start[0])), abs(int(target[1] - start[1]))))) + 1
-        t = np.linspace(0.0, 1.0, steps)
-        xs = np.rint(start[0] + t * (target[0] - start[0])).astype(np.int64)
-        ys = np.rint(start[1] + t * (target[1] - start[1])).astype(np.int64)
-        ok = (xs >= 0) & (xs < w) & (ys >= 0) & (ys < h)
-        ok[ok] = free[ys[ok], xs[ok]]
-        bad = np.flatnonzero(~ok)
-        last = steps - 1 if bad.size == 0 else int(bad[0]) - 1
-        last = max(last, 0)
-        return np.array([xs[last], ys[last]], dtype=np.int32)
+        start = np.asarray(start, dtype=np.int64)
+        target = np.clip(np.asarray(target, dtype=np.int64), 0, [w - 1, h - 1])
+        if segments_clear(free, start[None], target[None])[0]:
+            return target.astype(np.int32)
+        n = int(max(abs(target[0] - start[0]), abs(target[1] - start[1])))
+        t = np.arange(n + 1)[:, None] / n
+        cells = np.floor(start + t * (target - start) + 0.5).astype(np.int64)
+        clear = segments_clear(free, np.repeat(start[None], n + 1, axis=0), cells)
+        last = int(np.argmin(clear)) - 1 if not clear.all() else n
+        return cells[max(last, 0)].astype(np.int32)
 
     def set_position(self, robot_id: int, position) -> None:
         x, y = int(position[0]), int(position[1])

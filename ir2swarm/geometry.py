@@ -1,0 +1,57 @@
+"""Line of sight between cell centres on a boolean free mask, shared by motion, graph and planners.
+
+All segments of a batch become the rows of one array of sample cells (one or two per step along
+the major axis), looked up in the mask at once and reduced per row, so the cost is a handful of
+numpy passes whatever the number of segments. Rounding is exact (see _EPS), so (a, b) and (b, a)
+give the same answer.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+_EPS = 1e-9  # makes floor(v + 1/2) round exact ties up; every other v is >= 1/(2n) from a tie
+
+
+def segments_clear(free: np.ndarray, a: np.ndarray, b: np.ndarray, conservative: bool = True) -> np.ndarray:
+    """bool[M]: whether every cell the segment a[i] -> b[i] passes through is free.
+
+    free: bool [H, W]; a, b: int (M, 2) as (x, y), inside the map.
+    conservative=True checks every cell the segment touches (the exact supercover: a segment that
+    only grazes a cell corner counts as touching it), so an edge that passes never crosses a
+    non-free cell. conservative=False samples one cell per step (Bresenham-like, rounding half
+    up): a third of the work, good enough for counting visible frontiers.
+    """
+    a = np.asarray(a, dtype=np.int64).reshape(-1, 2)
+    b = np.asarray(b, dtype=np.int64).reshape(-1, 2)
+    if len(a) == 0:
+        return np.zeros(0, dtype=bool)
+    width = free.shape[1]
+    flat_free = free.reshape(-1)
+    d = b - a
+    x_major = np.abs(d[:, 0]) >= np.abs(d[:, 1])
+    n = np.maximum(np.abs(d[:, 0]), np.abs(d[:, 1]))
+    # per segment: flat index of the major-axis cell at step t is base + step * t, and the minor
+    # coordinate at step t is a_min + t * slope (rounded), counted in units of minor_stride
+    a_maj, a_min = np.where(x_major, a[:, 0], a[:, 1]), np.where(x_major, a[:, 1], a[:, 0])
+    d_maj, d_min = np.where(x_major, d[:, 0], d[:, 1]), np.where(x_major, d[:, 1], d[:, 0])
+    major_stride = np.where(x_major, 1, width)
+    base = (a_maj * major_stride)[:, None]
+    step = (np.sign(d_maj) * major_stride)[:, None]
+    offset = (a_min + 0.5 + _EPS)[:, None]
+    slope = (d_min / np.maximum(n, 1))[:, None]
+    minor_stride = np.where(x_major, width, 1)[:, None]
+    nn = n[:, None]
+    # one row per segment; past its end a row repeats the end cell, so rows need no ragged layout
+    t = np.minimum(np.arange(int(n.max()) + 1)[None, :], nn)
+    major = base + step * t
+    if conservative:
+        # Within one major-axis step the segment spans minor coordinates [m(t-1/2), m(t+1/2)]
+        # (clipped to the endpoints), at most one cell apart since |slope| <= 1: check both ends.
+        lo = np.floor(offset + np.maximum(t - 0.5, 0) * slope).astype(np.int64)
+        hi = np.floor(offset + np.minimum(t + 0.5, nn) * slope).astype(np.int64)
+        ok = flat_free[major + lo * minor_stride] & flat_free[major + hi * minor_stride]
+    else:
+        ok = flat_free[major + np.floor(offset + t * slope).astype(np.int64) * minor_stride]
+    return ok.all(axis=1)
