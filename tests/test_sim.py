@@ -130,3 +130,22 @@ def test_reset_is_deterministic_for_a_seed():
     pb.reset(gt, seed=7)
     assert np.array_equal(pa.positions(), pb.positions())
     assert a.explored == pytest.approx(Simulator().reset(gt, seed=7).explored)
+
+
+def test_motion_agrees_with_the_line_of_sight_rule_of_graph_edges():
+    from ir2swarm.geometry import segments_clear
+
+    rng = np.random.default_rng(3)
+    free = rng.random((40, 40)) > 0.25
+    free[0, :] = free[:, 0] = True
+    gt = GroundTruth(free, (0, 0, 2, 2), "noise")
+    sim = Simulator(SimConfig(n_robots=1, sensor_range=5), CommsConfig(model="proximity", range=5))
+    sim.reset(gt, seed=0)
+    cells = np.argwhere(free)[:, ::-1]
+    for _ in range(300):
+        a, b = cells[rng.integers(len(cells), size=2)]
+        end = sim.segment_end(a, b)
+        if segments_clear(free, a[None], b[None])[0]:
+            assert tuple(end) == tuple(b)  # a clear edge is driven to the end, whatever its ties
+        else:
+            assert free[end[1], end[0]] and segments_clear(free, a[None], end[None])[0]
