@@ -111,6 +111,8 @@ def grid_path_to_nearest(belief, start, targets: np.ndarray | None = None) -> np
         ny, nx = ys + dy, xs + dx
         ok = (ny < h) & (nx >= 0) & (nx < w)
         ok[ok] = free[ny[ok], nx[ok]]
+        if dy and dx:  # no corner cutting: a diagonal step needs both side cells free (as edges do)
+            ok[ok] = free[ys[ok] + dy, xs[ok]] & free[ys[ok], xs[ok] + dx]
         rows.append(ids[flat_free[ok]])
         cols.append(ids[ny[ok] * w + nx[ok]])
         weights.append(np.full(int(ok.sum()), wgt))
