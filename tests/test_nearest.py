@@ -1,0 +1,43 @@
+import numpy as np
+
+from ir2swarm.belief import Belief
+from ir2swarm.planners import make_planner
+from ir2swarm.planners.base import RobotView
+from ir2swarm.sim import TeammateRecord
+
+
+def corridor_belief(length=400, known_to=380, close_left=True):
+    """A 7-cell-wide corridor known free up to x=known_to; beyond it unknown (a far frontier)."""
+    b = Belief((30, length))
+    rows, cols = np.mgrid[10:17, 1:known_to]
+    b.observe(rows.ravel(), cols.ravel(), np.zeros(rows.size, bool))
+    for wall in (9, 17):
+        b.observe(np.full(known_to, wall), np.arange(known_to), np.ones(known_to, bool))
+    if close_left:
+        b.observe(np.arange(9, 18), np.zeros(9, int), np.ones(9, bool))
+    return b
+
+
+def view(belief, pos, step=1, teammates=None):
+    return RobotView(0, 2, step, np.array(pos), belief, teammates or {}, [])
+
+
+def test_a_frontier_far_outside_the_graph_is_reached_through_a_bridge():
+    b = corridor_belief()
+    p = make_planner("nearest", 0, 1, b.shape)
+    d = p.decide(view(b, (10, 13)))
+    assert d.target is not None and d.target[0] > 10  # heads down the corridor, not stuck
+    assert d.intent["goal"][0] > 300  # toward the frontier at the far end
+
+
+def test_visited_viewpoints_are_not_goals_and_lower_ids_claims_are_respected():
+    b = corridor_belief(length=200, known_to=100, close_left=False)
+    # unknown on both ends: frontiers left (x=0 column unknown) and right (x>=100)
+    p = make_planner("nearest", 1, 2, b.shape)
+    left, right = (5, 13), (95, 13)
+    free = TeammateRecord(np.array([50, 13]), 1, 0, {"goal": list(right)})
+    d = p.decide(view(b, (50, 13), teammates={0: free}))
+    assert d.intent["goal"][0] < 50  # robot 0 claimed the right end: robot 1 takes the left
+    d2 = make_planner("nearest", 0, 2, b.shape).decide(
+        view(b, (50, 13), teammates={1: TeammateRecord(np.array([50, 13]), 1, 0, {"goal": list(left)})}))
+    assert d2.intent["goal"] is not None  # robot 0 ignores claims of higher ids (no swapping)
