@@ -18,6 +18,7 @@ import numpy as np
 UNKNOWN, FREE, OCCUPIED = 0, 1, 2
 _KERNEL = np.ones((3, 3), dtype=np.uint8)
 DELTA_FORMAT = 1
+_DENSE_MERGE_CELLS = 20_000  # above this many gained cells a merge runs as whole-grid passes
 
 
 class DeltaError(ValueError):
@@ -51,7 +52,7 @@ class Belief:
         self.free_cells = 0
         self.version = 0
         self._log_versions: list[int] = []
-        self._log_cells: list[np.ndarray] = []
+        self._log_cells: list[np.ndarray] = []  # int32 flat indices, or a packed uint8 mask
 
     # -- updates -------------------------------------------------------------------------------
     def observe(self, rows: np.ndarray, cols: np.ndarray, occupied: np.ndarray) -> int:
@@ -69,8 +70,20 @@ class Belief:
         """Full merge of another belief of the same map; returns cells changed."""
         if other.shape != self.shape:
             raise DeltaError(f"cannot merge a {other.shape} belief into a {self.shape} one")
-        flat = np.flatnonzero(other.grid > self.grid)
-        return self._apply(flat, other.grid.reshape(-1)[flat])
+        gained = other.grid > self.grid
+        n = cv2.countNonZero(gained.view(np.uint8))
+        if n <= _DENSE_MERGE_CELLS:
+            flat = np.flatnonzero(gained) if n else np.zeros(0, np.int64)
+            return self._apply(flat, other.grid.reshape(-1)[flat])
+        # Large merges (first contact): whole-grid passes beat gathering ~1e5 scattered cells, and
+        # the log keeps the change as a packed mask, unpacked only if a teammate asks for it.
+        np.maximum(self.grid, other.grid, out=self.grid)
+        self.free_cells = cv2.countNonZero(cv2.compare(self.grid, FREE, cv2.CMP_EQ))
+        self.version += 1
+        self._log_versions.append(self.version)
+        self._log_cells.append(np.packbits(gained.reshape(-1)))
+        self.frontier = frontier_of(self.grid)
+        return n
 
     def _apply(self, flat: np.ndarray, values: np.ndarray) -> int:
         grid = self.grid.reshape(-1)
@@ -110,7 +123,10 @@ class Belief:
         if start == len(self._log_cells):
             flat = np.zeros(0, dtype=np.int64)
         else:
-            flat = np.unique(np.concatenate(self._log_cells[start:])).astype(np.int64)
+            size = self.grid.size
+            chunks = [c if c.dtype != np.uint8 else np.flatnonzero(np.unpackbits(c, count=size))
+                      for c in self._log_cells[start:]]
+            flat = np.unique(np.concatenate(chunks)).astype(np.int64)
         return BeliefDelta(self.shape, version, self.version, flat, self.grid.reshape(-1)[flat])
 
     def explored_fraction(self, total_free: int) -> float:
@@ -130,6 +146,12 @@ class Belief:
         twin._log_versions = list(self._log_versions)
         twin._log_cells = list(self._log_cells)
         return twin
+
+
+def frontier_of(grid: np.ndarray) -> np.ndarray:
+    """Frontier mask of a whole grid: free cells with an unknown 8-neighbour."""
+    near_unknown = cv2.dilate(cv2.compare(grid, UNKNOWN, cv2.CMP_EQ), _KERNEL, borderType=cv2.BORDER_CONSTANT, borderValue=0)
+    return cv2.bitwise_and(cv2.compare(grid, FREE, cv2.CMP_EQ), near_unknown).astype(bool)
 
 
 def merge_grids(a: np.ndarray, b: np.ndarray) -> np.ndarray:

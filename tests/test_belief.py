@@ -94,3 +94,21 @@ def test_wire_delta_rejects_a_box_outside_the_map():
     bad = msgpack.packb({"fmt": 1, "shape": [4, 4], "base": 0, "version": 1, "box": [2, 2, 5, 5], "cells": b""})
     with pytest.raises(DeltaError, match="does not fit"):
         decode_delta(bad)
+
+
+def test_large_merge_takes_the_dense_path_and_stays_exact():
+    rng = np.random.default_rng(0)
+    a = rng.integers(0, 3, (300, 300)).astype(np.uint8)
+    b = rng.integers(0, 3, (300, 300)).astype(np.uint8)
+    x, y = belief_of(a), belief_of(b)
+    v = x.version
+    changed = x.merge(y)
+    assert changed == int((b > a).sum()) > 20_000  # above the dense threshold
+    merged = merge_grids(a, b)
+    assert np.array_equal(x.grid, merged)
+    assert x.free_cells == int((merged == FREE).sum())
+    assert np.array_equal(x.frontier, belief_of(merged).frontier) and x.frontier.dtype == bool
+    replay = belief_of(a)
+    replay.apply_delta(x.delta_since(v))  # the packed change log unpacks to the same cells
+    assert np.array_equal(replay.grid, merged)
+    assert len(x.delta_since(v)) == changed

@@ -132,7 +132,11 @@ def run_core_bench(json_path: str | None = None, seed: int = 0, steps: int = 60,
     report("scan_update", _time(fast_scan, 200), _time(naive_scan, 1, warmup=0), target=TARGETS_MS["scan_update"])
 
     # -- merging two full beliefs ------------------------------------------------------------------
-    a_src, b_src = sim.robots[0].belief, sim.robots[-1].belief
+    # robot 0's belief against one made elsewhere on the map: most known cells differ
+    a_src, b_src = sim.robots[0].belief, Belief(gt.shape)
+    free_xy = np.argwhere(gt.free)[:, ::-1]
+    for xy in free_xy[rng.choice(len(free_xy), 40, replace=False)]:
+        b_src.observe(*sim.lidar.scan(xy))
     pair = {}
 
     def setup_pair():
