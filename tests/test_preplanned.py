@@ -9,7 +9,7 @@ from ir2swarm.config import CommsConfig, Config, ConfigError, SimConfig
 from ir2swarm.eval.episode import exchange, run_episode, views
 from ir2swarm.maps import generate
 from ir2swarm.planners import make_planner
-from ir2swarm.planners.preplanned import (DEFAULTS, MEET, PreplannedPlanner, agreement_key, choose_rendezvous,
+from ir2swarm.planners.preplanned import (DEFAULTS, PreplannedPlanner, agreement_key, choose_rendezvous,
                                           hop_depth, newest_agreement, rendezvous_costs)
 from ir2swarm.sim import Simulator, TeammateRecord
 
@@ -32,7 +32,8 @@ def run(gt, cfg, seed, steps=None):
     sim = Simulator(cfg.sim, cfg.comms)
     info = sim.reset(gt, seed=seed)
     n = len(sim.robots)
-    planners = [make_planner("preplanned", i, n, gt.shape, cfg.planner, np.random.default_rng(i), graph=cfg.graph) for i in range(n)]
+    planners = [make_planner("preplanned", i, n, gt.shape, cfg.planner, np.random.default_rng(i), graph=cfg.graph)
+                for i in range(n)]
     trace = []  # per step, per robot: (position when deciding, agreement and phase after deciding)
     while not (info.done or info.truncated) and (steps is None or info.step < steps):
         exchange(planners, info)
@@ -161,7 +162,8 @@ def test_stale_agreements_are_ignored_and_newer_ones_adopted():
     start = tuple(int(c) for c in sim.robots[1].position)
     p.agreement = agreement(3, members=(0, 1), deadline=100, point=start)
     view = views(sim, info)[1]
-    view.teammates = {0: TeammateRecord(sim.robots[0].position, 0, 0, {"agreement": agreement(2, deadline=5, point=(1, 1))})}
+    stale = agreement(2, deadline=5, point=(1, 1))
+    view.teammates = {0: TeammateRecord(sim.robots[0].position, 0, 0, {"agreement": stale})}
     d = p.decide(view)
     assert p.agreement["epoch"] == 3 and d.intent["agreement"]["epoch"] == 3
     view.teammates = {0: TeammateRecord(sim.robots[0].position, 0, 0, {"agreement": agreement(4, point=start)})}

@@ -65,13 +65,19 @@ from ir2swarm.planners.common import GraphPlanner, grid_path_to_nearest, string_
 from ir2swarm.planners.nearest import DEFAULTS as NEAREST_DEFAULTS
 from ir2swarm.planners.nearest import NearestFrontierPlanner
 
+# Values measured on 40 generated hybrid maps (seeds 1000-1039, configs/paper-hybrid.yaml, 4 robots):
+# steps / distance_max fall steadily as T grows (T=20: 72 / 2870, 30: 64 / 2340, 40: 62 / 2160,
+# 50: 57 / 1790) because every rendezvous costs a trip back and out again, and links already share
+# maps by chance. 40 is the largest T at which every episode still holds a scheduled rendezvous
+# (at T=50 a third of them end before the first deadline, i.e. it stops being this method).
+# frontier_weight 0 / 0.5 / 1 differ by less than their error at T=40.
 DEFAULTS = {
     **NEAREST_DEFAULTS,  # exploration scoring and claims, exactly as `nearest`
-    "budget": 14,  # T: steps from one agreement to the next rendezvous (constant, as in the paper)
+    "budget": 40,  # T: steps from one agreement to the next rendezvous (constant, as in the paper)
     "max_wait": 4,  # steps a robot waits past the deadline for missing members
     "travel_margin": 1,  # spare steps kept when timing the return to the point
-    "frontier_weight": 0.5,  # 0 = the point minimises the members' travel from their goals only,
-    # 1 = it sits at the centre of the remaining frontier mass
+    "frontier_weight": 0.5,  # where to meet: 0 = least mean travel from the members' allocated
+    # goals, 1 = the centre (by path length) of the remaining frontier mass
     "return_feasible": True,  # explore only goals from which the point is reachable by the deadline
     "return_slack": 1,  # ... with this many more spare steps (edge counts from far nodes run short:
     # the dense local graph appears around the robot only once it is there)
@@ -225,7 +231,8 @@ class PreplannedPlanner(NearestFrontierPlanner):
         goals, goal_xy = [], []
         for row in range(len(group)):
             d = dist[row]
-            score = np.where(useful & np.isfinite(d), g.utility.astype(float) ** k["utility_power"] / (d + k["cost_offset"]), 0.0)
+            gain = g.utility.astype(float) ** k["utility_power"] / (d + k["cost_offset"])
+            score = np.where(useful & np.isfinite(d), gain, 0.0)
             if goal_xy:
                 d2 = ((g.xy[:, None, :] - np.asarray(goal_xy, float)[None]) ** 2).sum(-1).min(1)
                 score = np.where(d2 <= k["claim_radius"] ** 2, score * k["claim_discount"], score)
@@ -283,7 +290,8 @@ class PreplannedPlanner(NearestFrontierPlanner):
             return None
         t, rec = max(view.teammates.items(), key=lambda kv: (kv[1].step, -kv[0]))
         a = (rec.intent or {}).get("agreement")
-        if a and a["deadline"] + self.knobs["max_wait"] >= view.step and a["point"] != (self.agreement or {}).get("point"):
+        running = a and a["deadline"] + self.knobs["max_wait"] >= view.step
+        if running and a["point"] != (self.agreement or {}).get("point"):
             return a["point"]
         return [int(rec.position[0]), int(rec.position[1])]
 
@@ -349,16 +357,17 @@ class PreplannedPlanner(NearestFrontierPlanner):
         return d
 
     def unstick(self, view: RobotView, d: Decision) -> Decision:
-        """A move the simulator refused (same position, same target as last time) is retried as one
-        axis-aligned cell: the graph's line-of-sight test passes some exact diagonal corner
-        grazes that the simulator's motion check rejects, and the robot would push forever."""
+        """Safety net: a move the simulator refused (same position, same target as last time) is
+        retried as one axis-aligned cell, so a robot never pushes against a wall forever (motion
+        and edge line of sight once disagreed on exact diagonal corner grazes, which did that)."""
         here = (int(view.position[0]), int(view.position[1]))
-        if d.target is None or self._last_move is None or self._last_move != (here, tuple(d.target)) or tuple(d.target) == here:
+        if d.target is None or tuple(d.target) == here or self._last_move != (here, tuple(d.target)):
             return d
         dx, dy = int(np.sign(d.target[0] - here[0])), int(np.sign(d.target[1] - here[1]))
         free = self.graph.free
         for cand in ((here[0] + dx, here[1]), (here[0], here[1] + dy)):
-            if cand != here and 0 <= cand[1] < free.shape[0] and 0 <= cand[0] < free.shape[1] and free[cand[1], cand[0]]:
+            inside = 0 <= cand[1] < free.shape[0] and 0 <= cand[0] < free.shape[1]
+            if cand != here and inside and free[cand[1], cand[0]]:
                 self.route = []
                 self.log.append((view.step, "unstick", cand))
                 return Decision(cand, d.intent)
@@ -438,7 +447,8 @@ class PreplannedPlanner(NearestFrontierPlanner):
             rv = self.point_index(g, np.isfinite(dist))
             if rv >= 0:
                 _, pred_rv = g.dijkstra(rv)
-                late = view.step + hop_depth(pred, cur) + hop_depth(pred_rv, rv) + k["travel_margin"] + k["return_slack"] > deadline
+                spare = k["travel_margin"] + k["return_slack"]
+                late = view.step + hop_depth(pred, cur) + hop_depth(pred_rv, rv) + spare > deadline
                 if self.allocated is not None:
                     # the goal the proposer allocated (and sized the deadline for) stays allowed
                     i = int(g.index_of(self.graph.node_id(self.allocated)))
