@@ -41,3 +41,37 @@ def test_visited_viewpoints_are_not_goals_and_lower_ids_claims_are_respected():
     d2 = make_planner("nearest", 0, 2, b.shape).decide(
         view(b, (50, 13), teammates={1: TeammateRecord(np.array([50, 13]), 1, 0, {"goal": list(left)})}))
     assert d2.intent["goal"] is not None  # robot 0 ignores claims of higher ids (no swapping)
+
+
+def test_moves_are_split_at_max_hop():
+    """A long corridor drive: every decision moves at most max_hop (a remainder under a quarter hop
+    rides along); without the cap one move spans a whole (longer) graph edge."""
+    b = corridor_belief()
+    pos = np.array([10, 13])
+    for max_hop, bound in ((15.0, 15.0 * 1.25), (0.0, np.inf)):
+        p = make_planner("nearest", 0, 1, b.shape, {"max_hop": max_hop})
+        d = p.decide(view(b, pos))
+        here, moves = pos.copy(), []
+        for step in range(2, 60):
+            if d.target is None:
+                break
+            moves.append(float(np.hypot(*(np.asarray(d.target) - here))))
+            here = np.asarray(d.target)
+            d = p.decide(view(b, here, step=step))
+        assert max(moves) <= bound + 1.0
+        if max_hop:
+            assert max(moves) >= max_hop - 1.0  # long edges were split, not shortened to nothing
+        else:
+            assert max(moves) > 15.0 * 1.25 + 1.0  # (so the capped run had edges to split)
+
+
+def test_hop_count_and_weighted_hop_depth():
+    from ir2swarm.planners.common import hop_count
+    from ir2swarm.planners.preplanned import hop_depth
+
+    assert hop_count(np.array([5.0, 18.75, 19.0, 30.0, 34.0, 49.0]), 15.0).tolist() == [1, 1, 2, 2, 3, 4]
+    assert hop_count(np.array([100.0]), 0.0).tolist() == [1]
+    # a chain 0 <- 1 <- 2 <- 3 and a branch 1 <- 4, with per-edge step counts
+    pred = np.array([-9999, 0, 1, 2, 1, -9999])
+    steps = np.array([1, 2, 1, 3, 1, 1])
+    assert hop_depth(pred, 0, steps).tolist() == [0, 2, 3, 6, 3, np.inf]

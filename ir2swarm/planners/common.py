@@ -18,6 +18,15 @@ from ir2swarm.planners.base import Planner, RobotView
 
 SQRT2 = float(np.sqrt(2.0))
 
+# Knobs every graph planner accepts (merged into each planner's DEFAULTS).
+MOTION_DEFAULTS = {
+    # Longest move per decision (cells; 0 = a whole graph edge). The simulator senses where a move
+    # ends, so shorter hops along the same route see more and re-decide sooner, for more steps
+    # (about the paper's ~12 cells per step). Measured on 24 hybrid maps with `nearest`, D by
+    # max_hop: 0 -> 1431, 10 -> 1160 (4% over the step budget), 15 -> 1273, 20 -> 1417.
+    "max_hop": 15.0,
+}
+
 
 class GraphPlanner(Planner):
     def __init__(self, robot_id, n_robots, map_shape, params=None, rng=None, graph=None):
@@ -27,6 +36,7 @@ class GraphPlanner(Planner):
         self._sent: dict[int, int] = {}  # peer -> our global-graph version it has
         self.visited: set[int] = set()  # node ids this robot stood on (the guidepost feature)
         self.route: list[tuple[int, int]] = []  # committed waypoints, current position first
+        self.max_hop = float(self.params.get("max_hop", MOTION_DEFAULTS["max_hop"]))
 
     # -- graph upkeep ------------------------------------------------------------------------------
     def refresh(self, view: RobotView) -> CombinedGraph:
@@ -55,16 +65,22 @@ class GraphPlanner(Planner):
         """When the belief holds frontiers but no graph node sees one (typically a teammate's merged
         map revealed them far outside our local box, or pruning dropped the way there), grow the
         global graph along a grid path to the nearest frontier cell. Returns whether it grew."""
-        path = grid_path_to_nearest(view.belief, view.position)
+        return self.bridge_to(view) is not None
+
+    def bridge_to(self, view: RobotView, targets: np.ndarray | None = None) -> tuple[int, int] | None:
+        """Grow the global graph along a grid path over known free cells to the nearest cell of the
+        `targets` mask (default: the frontier). Returns the cell reached, None if the graph did not
+        grow (no target reachable, or already there)."""
+        path = grid_path_to_nearest(view.belief, view.position, targets)
         if path is None or len(path) < 2:
-            return False
+            return None
         waypoints = string_pull(self.graph.free, path, self.graph.params.max_global_edge)
         if len(waypoints) < 2:
-            return False
+            return None
         # A chain, not a `merge`: merging down-samples the waypoints onto held nodes, re-routing the
         # bridge through segments nobody checked.
         self.graph.add_path(waypoints)
-        return True
+        return int(path[-1][0]), int(path[-1][1])
 
     def visited_ids(self) -> np.ndarray:
         return np.fromiter(self.visited, dtype=np.int64, count=len(self.visited))
@@ -86,11 +102,42 @@ class GraphPlanner(Planner):
         if len(self.route) < 2:
             return None
         self.route = self.route[1:]
+        self._cap_hop(here)
         return self.route[0]
+
+    def _cap_hop(self, here: tuple[int, int]) -> None:
+        """Split the move to route[0] at max_hop cells when both pieces stay clear."""
+        nxt = np.asarray(self.route[0], dtype=float)
+        start = np.asarray(here, dtype=float)
+        length = float(np.hypot(*(nxt - start)))
+        if self.max_hop <= 0 or length <= self.max_hop * 1.25:  # no short remainder hops
+            return
+        mid = np.floor(start + (nxt - start) * (self.max_hop / length) + 0.5).astype(np.int64)
+        a = np.stack([start.astype(np.int64), mid])
+        b = np.stack([mid, nxt.astype(np.int64)])
+        if segments_clear(self.graph.free, a, b).all():
+            self.route.insert(0, (int(mid[0]), int(mid[1])))
+
+    def edge_steps(self, g: CombinedGraph, pred: np.ndarray) -> np.ndarray:
+        """Decisions to cross the edge from each node to its predecessor `pred[i]` (1 where none),
+        counting the splits `_cap_hop` makes."""
+        has = pred >= 0
+        length = np.zeros(len(pred))
+        length[has] = np.hypot(*(g.xy[has] - g.xy[pred[has]]).T)
+        return hop_count(length, self.max_hop)
 
     @staticmethod
     def waypoint(g: CombinedGraph, index: int) -> tuple[int, int]:
         return int(g.xy[index, 0]), int(g.xy[index, 1])
+
+
+def hop_count(length: np.ndarray, max_hop: float) -> np.ndarray:
+    """Decisions to drive straight segments of these lengths when a move may span max_hop cells
+    (0: any length) and a remainder below a quarter hop is not split off."""
+    length = np.asarray(length, dtype=float)
+    if max_hop <= 0:
+        return np.ones(length.shape, dtype=np.int64)
+    return 1 + np.maximum(0, np.ceil((length - 1.25 * max_hop) / max_hop)).astype(np.int64)
 
 
 def grid_path_to_nearest(belief, start, targets: np.ndarray | None = None) -> np.ndarray | None:

@@ -61,19 +61,21 @@ from scipy.sparse.csgraph import dijkstra as sp_dijkstra
 
 from ir2swarm.graph import segments_clear
 from ir2swarm.planners.base import Decision, RobotView, check_params
-from ir2swarm.planners.common import GraphPlanner, grid_path_to_nearest, string_pull
+from ir2swarm.planners.common import GraphPlanner
 from ir2swarm.planners.nearest import DEFAULTS as NEAREST_DEFAULTS
 from ir2swarm.planners.nearest import NearestFrontierPlanner
 
-# Values measured on 40 generated hybrid maps (seeds 1000-1039, configs/paper-hybrid.yaml, 4 robots):
-# steps / distance_max fall steadily as T grows (T=20: 72 / 2870, 30: 64 / 2340, 40: 62 / 2160,
-# 50: 57 / 1790) because every rendezvous costs a trip back and out again, and links already share
-# maps by chance. 40 is the largest T at which every episode still holds a scheduled rendezvous
-# (at T=50 a third of them end before the first deadline, i.e. it stops being this method).
-# frontier_weight 0 / 0.5 / 1 differ by less than their error at T=40.
+# T measured on 24 generated hybrid maps (`eval` seed 7, configs/paper-hybrid.yaml, 4 robots,
+# max_hop 15): steps / distance_max fall as T grows (T=40: 143 / 1952, 70: 125 / 1671,
+# 85: 115 / 1547, 100: 113 / 1525, 140: 93 / 1242) because every rendezvous costs a trip back and
+# out again while links already share maps by chance. 70 is the largest T at which every episode
+# still holds a scheduled rendezvous (at 85 a sixth end before the first deadline; at 140 none
+# does, and the method becomes `nearest` plus one final meeting, i.e. stops being this method).
+# (Before max_hop, with one graph edge per step, the same rule gave T=40.)
+# frontier_weight 0 / 0.5 / 1 differed by less than their error.
 DEFAULTS = {
     **NEAREST_DEFAULTS,  # exploration scoring and claims, exactly as `nearest`
-    "budget": 40,  # T: steps from one agreement to the next rendezvous (constant, as in the paper)
+    "budget": 70,  # T: steps from one agreement to the next rendezvous (constant, as in the paper)
     "max_wait": 4,  # steps a robot waits past the deadline for missing members
     "travel_margin": 1,  # spare steps kept when timing the return to the point
     "frontier_weight": 0.5,  # where to meet: 0 = least mean travel from the members' allocated
@@ -106,12 +108,13 @@ def newest_agreement(own: Optional[dict], teammates: dict) -> Optional[dict]:
     return best
 
 
-def hop_depth(pred: np.ndarray, source: int) -> np.ndarray:
-    """Edges from `source` to every node along a Dijkstra predecessor tree (inf where unreachable)."""
+def hop_depth(pred: np.ndarray, source: int, edge_steps: np.ndarray | None = None) -> np.ndarray:
+    """Decisions from `source` to every node along a Dijkstra predecessor tree (inf where
+    unreachable): one per edge, or `edge_steps[i]` for the edge from node i to its predecessor."""
     n = len(pred)
     idx = np.arange(n)
     has = pred >= 0
-    depth = has.astype(np.int64)
+    depth = has.astype(np.int64) if edge_steps is None else np.where(has, edge_steps, 0).astype(np.int64)
     anc = np.where(has, pred, idx)
     while True:
         nxt = anc[anc]
@@ -176,6 +179,10 @@ class PreplannedPlanner(NearestFrontierPlanner):
         self._point_bridged = -1  # step of the last bridge toward the agreed point
 
     # -- agreements --------------------------------------------------------------------------------
+    def steps_along(self, g, pred: np.ndarray, source: int) -> np.ndarray:
+        """Decisions `step_toward` takes from `source` to every node along the tree `pred`."""
+        return hop_depth(pred, source, self.edge_steps(g, pred))
+
     def adopt(self, a: Agreement, step: int) -> None:
         self.agreement = {k: (list(v) if isinstance(v, list) else v) for k, v in a.items()}
         self.phase = EXPLORE
@@ -272,8 +279,8 @@ class PreplannedPlanner(NearestFrontierPlanner):
         # last frontiers far from everybody) gets just long enough for them: else the robots would
         # meet, find no goal they can explore in time, and meet again forever
         _, pred_point = g.dijkstra(point)
-        back = hop_depth(pred_point, point)
-        need = max(hop_depth(pred[row], starts[row])[goal] + back[goal] for row, goal in enumerate(goals))
+        back = self.steps_along(g, pred_point, point)
+        need = max(self.steps_along(g, pred[row], starts[row])[goal] + back[goal] for row, goal in enumerate(goals))
         need = int(need) + k["travel_margin"] + 1 if np.isfinite(need) else 0
         epoch = agreement_key(self.agreement)[0] + 1
         a = {"epoch": epoch, "proposer": self.robot_id, "members": group,
@@ -327,13 +334,8 @@ class PreplannedPlanner(NearestFrontierPlanner):
         xy = self.agreement["point"]
         target = np.zeros(view.belief.grid.shape, dtype=bool)
         target[xy[1], xy[0]] = True
-        path = grid_path_to_nearest(view.belief, view.position, targets=target)
-        if path is None or len(path) < 2:
+        if self.bridge_to(view, target) is None:
             return False
-        waypoints = string_pull(self.graph.free, path, self.graph.params.max_global_edge)
-        if len(waypoints) < 2:
-            return False
-        self.graph.add_path(waypoints)
         self.log.append((view.step, "bridge", tuple(xy)))
         return True
 
@@ -344,11 +346,7 @@ class PreplannedPlanner(NearestFrontierPlanner):
         fb = self._fallback
         if fb is not None and b.frontier[fb[1], fb[0]] and self.graph.node_id(fb) in self.graph.globals:
             return fb
-        self._fallback = None
-        path = grid_path_to_nearest(b, view.position)
-        if path is None or not self.bridge_to_frontier(view):
-            return None
-        self._fallback = (int(path[-1][0]), int(path[-1][1]))
+        self._fallback = self.bridge_to(view)
         return self._fallback
 
     def decide(self, view: RobotView) -> Decision:
@@ -403,7 +401,7 @@ class PreplannedPlanner(NearestFrontierPlanner):
             rv = self.point_index(g, np.isfinite(dist))
         if rv < 0:
             return self.explore(view, g, cur, dist, pred, None) or Decision(None, self._intent())
-        hops = hop_depth(pred, cur)
+        hops = self.steps_along(g, pred, cur)
         deadline = self.agreement["deadline"]
         if self.phase == EXPLORE and view.step + hops[rv] + k["travel_margin"] >= deadline and not self.fresh:
             self.depart(view.step, "deadline", float(hops[rv]))
@@ -448,7 +446,7 @@ class PreplannedPlanner(NearestFrontierPlanner):
             if rv >= 0:
                 _, pred_rv = g.dijkstra(rv)
                 spare = k["travel_margin"] + k["return_slack"]
-                late = view.step + hop_depth(pred, cur) + hop_depth(pred_rv, rv) + spare > deadline
+                late = view.step + self.steps_along(g, pred, cur) + self.steps_along(g, pred_rv, rv) + spare > deadline
                 if self.allocated is not None:
                     # the goal the proposer allocated (and sized the deadline for) stays allowed
                     i = int(g.index_of(self.graph.node_id(self.allocated)))

@@ -53,10 +53,11 @@ import numpy as np
 from scipy.sparse.csgraph import dijkstra
 
 from ir2swarm.planners.base import Decision, RobotView, check_params
-from ir2swarm.planners.common import GraphPlanner
+from ir2swarm.planners.common import MOTION_DEFAULTS, GraphPlanner
 from ir2swarm.sim import TeammateRecord
 
 DEFAULTS = {
+    **MOTION_DEFAULTS,
     # -- frontier clusters and their allocation
     "cluster_block": 40,  # frontier cells are pooled into clusters of this many cells square
     "cluster_min_cells": 3,  # blocks with fewer frontier cells are no cluster
@@ -74,10 +75,13 @@ DEFAULTS = {
     "tour_length": 4,  # clusters after the goal shared as the planned tour
     "share_clusters": 24,  # frontier clusters shared (nearest first) for teammates searching for us
     # -- pursuit
-    "value_give": 0.005,  # travel cells one map cell we would hand over is worth
-    "value_get": 0.005,  # travel cells one map cell the teammate found since contact is worth
+    # Detours while there is frontier to explore: measured net-negative on 24 hybrid maps (D with
+    # give = get = 0.005 and waste 1: 1358; 0.002: 1218; 0.001: 1223; all 0: 1141), so off by
+    # default: robots pursue teammates once their own work runs out (see choose_pursuit).
+    "value_give": 0.0,  # travel cells one map cell we would hand over is worth
+    "value_get": 0.0,  # travel cells one map cell the teammate found since contact is worth
     "gain_cap_steps": 20,  # the teammate's finds are estimated for at most this many steps
-    "value_waste": 1.0,  # travel cells one cell of planned travel a meeting would save is worth
+    "value_waste": 0.0,  # travel cells one cell of planned travel a meeting would save is worth
     "known_radius": 30,  # a teammate's destination with none of our frontier this close is explored
     "seen_radius": 60.0,  # viewpoints this close to an absent teammate's path since contact ...
     "seen_discount": 0.2,  # ... were likely seen by it: they score this much
