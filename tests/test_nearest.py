@@ -48,8 +48,11 @@ def test_moves_are_split_at_max_hop():
     rides along); without the cap one move spans a whole (longer) graph edge."""
     b = corridor_belief()
     pos = np.array([10, 13])
-    for max_hop, bound in ((15.0, 15.0 * 1.25), (0.0, np.inf)):
-        p = make_planner("nearest", 0, 1, b.shape, {"max_hop": max_hop})
+    for spacings in (1.5, 0.0):
+        p = make_planner("nearest", 0, 1, b.shape, {"max_hop_spacings": spacings})
+        max_hop = p.max_hop
+        assert max_hop == spacings * p.graph.params.node_spacing
+        bound = max_hop * 1.25 if spacings else np.inf
         d = p.decide(view(b, pos))
         here, moves = pos.copy(), []
         for step in range(2, 60):
@@ -62,7 +65,7 @@ def test_moves_are_split_at_max_hop():
         if max_hop:
             assert max(moves) >= max_hop - 1.0  # long edges were split, not shortened to nothing
         else:
-            assert max(moves) > 15.0 * 1.25 + 1.0  # (so the capped run had edges to split)
+            assert max(moves) > 1.5 * p.graph.params.node_spacing * 1.25 + 1.0  # (the capped run had edges to split)
 
 
 def test_hop_count_and_weighted_hop_depth():

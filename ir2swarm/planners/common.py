@@ -20,11 +20,12 @@ SQRT2 = float(np.sqrt(2.0))
 
 # Knobs every graph planner accepts (merged into each planner's DEFAULTS).
 MOTION_DEFAULTS = {
-    # Longest move per decision (cells; 0 = a whole graph edge). The simulator senses where a move
-    # ends, so shorter hops along the same route see more and re-decide sooner, for more steps
-    # (about the paper's ~12 cells per step). Measured on 24 hybrid maps with `nearest`, D by
-    # max_hop: 0 -> 1431, 10 -> 1160 (4% over the step budget), 15 -> 1273, 20 -> 1417.
-    "max_hop": 15.0,
+    # Longest move per decision, in graph node spacings (0 = a whole graph edge). The simulator
+    # senses where a move ends, so shorter hops along the same route see more and re-decide sooner,
+    # for more steps (the paper's robots move ~12 cells per step on 500-cell maps). Measured on 24
+    # hybrid maps (spacing 10.2 cells) with `nearest`, D by hop length in cells: whole edges -> 1431,
+    # 10 -> 1160 (4% over the step budget), 15 -> 1273, 20 -> 1417.
+    "max_hop_spacings": 1.5,
 }
 
 
@@ -36,7 +37,8 @@ class GraphPlanner(Planner):
         self._sent: dict[int, int] = {}  # peer -> our global-graph version it has
         self.visited: set[int] = set()  # node ids this robot stood on (the guidepost feature)
         self.route: list[tuple[int, int]] = []  # committed waypoints, current position first
-        self.max_hop = float(self.params.get("max_hop", MOTION_DEFAULTS["max_hop"]))
+        spacings = float(self.params.get("max_hop_spacings", MOTION_DEFAULTS["max_hop_spacings"]))
+        self.max_hop = spacings * self.graph.params.node_spacing  # cells (0: whole edges)
 
     # -- graph upkeep ------------------------------------------------------------------------------
     def refresh(self, view: RobotView) -> CombinedGraph:

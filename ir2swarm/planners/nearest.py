@@ -22,7 +22,7 @@ from ir2swarm.planners.common import MOTION_DEFAULTS, GraphPlanner
 DEFAULTS = {
     **MOTION_DEFAULTS,
     "cost_offset": 10.0,  # cells added to every path cost so nearby tiny frontiers don't dominate
-    # 0 = pure nearest frontier, 1 = utility per cost; measured D on 24 hybrid maps (max_hop 15):
+    # 0 = pure nearest frontier, 1 = utility per cost; measured D on 24 hybrid maps (hops of 15 cells):
     # 1.0 -> 1273, 0.5 -> 1128, 0.25 -> 1114 (near first wins: far rich frontiers shrink en route)
     "utility_power": 0.5,
     "claim_radius": 60.0,  # a teammate's goal discounts candidates this close (cells)

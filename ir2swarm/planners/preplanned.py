@@ -66,12 +66,12 @@ from ir2swarm.planners.nearest import DEFAULTS as NEAREST_DEFAULTS
 from ir2swarm.planners.nearest import NearestFrontierPlanner
 
 # T measured on 24 generated hybrid maps (`eval` seed 7, configs/paper-hybrid.yaml, 4 robots,
-# max_hop 15): steps / distance_max fall as T grows (T=40: 143 / 1952, 70: 125 / 1671,
+# hops of 15 cells): steps / distance_max fall as T grows (T=40: 143 / 1952, 70: 125 / 1671,
 # 85: 115 / 1547, 100: 113 / 1525, 140: 93 / 1242) because every rendezvous costs a trip back and
 # out again while links already share maps by chance. 70 is the largest T at which every episode
 # still holds a scheduled rendezvous (at 85 a sixth end before the first deadline; at 140 none
 # does, and the method becomes `nearest` plus one final meeting, i.e. stops being this method).
-# (Before max_hop, with one graph edge per step, the same rule gave T=40.)
+# (Before hops were capped, with one graph edge per step, the same rule gave T=40.)
 # frontier_weight 0 / 0.5 / 1 differed by less than their error.
 DEFAULTS = {
     **NEAREST_DEFAULTS,  # exploration scoring and claims, exactly as `nearest`
