@@ -12,3 +12,5 @@ eval:
   kind: corridor
   episodes: 100
   seed: 0
+planner:
+  split_radius: 70.0  # split moves only near frontier: maze commutes would spend the step budget

@@ -78,3 +78,27 @@ def test_hop_count_and_weighted_hop_depth():
     pred = np.array([-9999, 0, 1, 2, 1, -9999])
     steps = np.array([1, 2, 1, 3, 1, 1])
     assert hop_depth(pred, 0, steps).tolist() == [0, 2, 3, 6, 3, np.inf]
+
+
+def test_split_route_has_one_point_per_decision():
+    from ir2swarm.planners.common import hop_count, split_route
+
+    route = [(0, 0), (10, 0), (10, 50), (80, 50)]
+    pts = np.asarray(split_route(route, 15.0), float)
+    legs = np.hypot(*np.diff(np.asarray(route, float), axis=0).T)
+    assert len(pts) - 1 == int(hop_count(legs, 15.0).sum())  # what preplanned's timing counts
+    assert tuple(pts[0]) == route[0] and tuple(pts[-1]) == route[-1]
+    assert all(tuple(p) in map(tuple, pts) for p in route)  # the corners stay waypoints
+    assert np.hypot(*np.diff(pts, axis=0).T).max() <= 15.0 * 1.25 + 1.0
+    assert split_route(route, 0.0) == [list(p) for p in route]
+
+
+def test_with_a_split_radius_moves_far_from_any_frontier_are_not_split():
+    b = corridor_belief()  # the only frontier is at the far end (x ~ 380)
+    pos = np.array([10, 13])
+    near = make_planner("nearest", 0, 1, b.shape, {"split_radius": 40.0})
+    always = make_planner("nearest", 0, 1, b.shape)
+    first_near = near.decide(view(b, pos)).target
+    first_always = always.decide(view(b, pos)).target
+    assert np.hypot(*(np.asarray(first_always) - pos)) <= always.max_hop * 1.25 + 1.0
+    assert np.hypot(*(np.asarray(first_near) - pos)) > always.max_hop * 1.25 + 1.0  # whole edge

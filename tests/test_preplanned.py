@@ -50,7 +50,7 @@ def agreement(epoch, proposer=0, members=(0, 1), deadline=50, point=(10, 10)):
 
 # -- whole episodes ---------------------------------------------------------------------------------
 def test_finishes_a_tiny_map_with_several_rendezvous():
-    cfg = tiny_config(budget=8)
+    cfg = tiny_config(max_steps=300, budget=8)  # (8-step rounds with 12-cell hops: many rounds)
     info, planners, _ = run(tiny_map(), cfg, seed=1)
     assert info.done and not info.truncated
     assert all(e >= 0.99 for e in info.explored)

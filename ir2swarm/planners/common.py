@@ -26,6 +26,12 @@ MOTION_DEFAULTS = {
     # hybrid maps (spacing 10.2 cells) with `nearest`, D by hop length in cells: whole edges -> 1431,
     # 10 -> 1160 (4% over the step budget), 15 -> 1273, 20 -> 1417.
     "max_hop_spacings": 1.5,
+    # Split a leg only where frontier lies within this many cells of the split point (0: always).
+    # In corridor mazes long commutes through known space would otherwise spend the step budget:
+    # nearest on 12 corridor maps, S / D: always 50% / 3190, 140 -> 83% / 3177, 70 -> 100% / 3364,
+    # whole edges 100% / 3757; on hybrid maps always splitting is best (70 -> D 1352, 140 -> 1211,
+    # always 1128), so configs/paper-corridor.yaml sets 70.
+    "split_radius": 0.0,
 }
 
 
@@ -39,6 +45,8 @@ class GraphPlanner(Planner):
         self.route: list[tuple[int, int]] = []  # committed waypoints, current position first
         spacings = float(self.params.get("max_hop_spacings", MOTION_DEFAULTS["max_hop_spacings"]))
         self.max_hop = spacings * self.graph.params.node_spacing  # cells (0: whole edges)
+        self.split_radius = float(self.params.get("split_radius", MOTION_DEFAULTS["split_radius"]))
+        self._frontier: np.ndarray | None = None
 
     # -- graph upkeep ------------------------------------------------------------------------------
     def refresh(self, view: RobotView) -> CombinedGraph:
@@ -46,6 +54,7 @@ class GraphPlanner(Planner):
         b = view.belief
         changed = b.delta_since(self._belief_version).indices if self._belief_version else None
         self._belief_version = b.version
+        self._frontier = b.frontier
         believed = {k: rec.position for k, rec in view.teammates.items()}
         self.graph.update(b.grid, b.frontier, view.position, believed, changed_cells=changed)
         self.visited.add(self.graph.node_id(view.position))
@@ -115,14 +124,25 @@ class GraphPlanner(Planner):
         if self.max_hop <= 0 or length <= self.max_hop * 1.25:  # no short remainder hops
             return
         mid = np.floor(start + (nxt - start) * (self.max_hop / length) + 0.5).astype(np.int64)
+        if self.split_radius > 0 and not self._frontier_near(mid, self.split_radius):
+            return  # nothing new to see there: drive the whole leg
         a = np.stack([start.astype(np.int64), mid])
         b = np.stack([mid, nxt.astype(np.int64)])
         if segments_clear(self.graph.free, a, b).all():
             self.route.insert(0, (int(mid[0]), int(mid[1])))
 
+    def _frontier_near(self, xy, radius: float) -> bool:
+        f = self._frontier
+        if f is None:
+            return True
+        r = int(radius)
+        x, y = int(xy[0]), int(xy[1])
+        return bool(f[max(0, y - r) : y + r + 1, max(0, x - r) : x + r + 1].any())
+
     def edge_steps(self, g: CombinedGraph, pred: np.ndarray) -> np.ndarray:
         """Decisions to cross the edge from each node to its predecessor `pred[i]` (1 where none),
-        counting the splits `_cap_hop` makes."""
+        counting the splits `_cap_hop` makes (all of them: with a split_radius this is an upper
+        bound, so timed plans err early)."""
         has = pred >= 0
         length = np.zeros(len(pred))
         length[has] = np.hypot(*(g.xy[has] - g.xy[pred[has]]).T)
@@ -140,6 +160,21 @@ def hop_count(length: np.ndarray, max_hop: float) -> np.ndarray:
     if max_hop <= 0:
         return np.ones(length.shape, dtype=np.int64)
     return 1 + np.maximum(0, np.ceil((length - 1.25 * max_hop) / max_hop)).astype(np.int64)
+
+
+def split_route(points: list, max_hop: float) -> list[list[int]]:
+    """The route as the points a robot stands on after each decision: every leg longer than the
+    hop limit cut the way `_cap_hop` cuts it (one point per decision, so a teammate can predict
+    "point i at step planned + i")."""
+    out = [list(map(int, points[0]))] if len(points) else []
+    for b in points[1:]:
+        a = np.asarray(out[-1], dtype=float)
+        b = np.asarray(b, dtype=float)
+        while max_hop > 0 and np.hypot(*(b - a)) > 1.25 * max_hop:
+            a = np.floor(a + (b - a) * (max_hop / np.hypot(*(b - a))) + 0.5)
+            out.append([int(a[0]), int(a[1])])
+        out.append([int(b[0]), int(b[1])])
+    return out
 
 
 def grid_path_to_nearest(belief, start, targets: np.ndarray | None = None) -> np.ndarray | None:

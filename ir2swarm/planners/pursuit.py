@@ -22,13 +22,15 @@ What a robot does each decision:
    near an out-of-contact teammate's shared route, goal and tour are discounted (it has explored
    or will explore them).
 3. Pursuit: for each out-of-contact teammate k, predict its position along its last shared route
-   (one waypoint per step, since routes are followed one graph edge per decision; past the route
+   (one point per step: the shared route is cut into the hops it is driven in; past the route
    end along its shared tour at its shared average speed, clamped at the end). Pursue the k with
    the largest positive value - detour, where
        value  = value_give * (own explored cells - k's last known explored cells)
               + value_get * (k's shared discovery rate * steps since contact, capped)
        detour = d(me, k) + d(k, my goal) - d(me, my goal)    (graph paths; d(me, k) with no goal)
    A robot with nothing to explore pursues the nearest teammate whose map is behind its own.
+   (The value weights default to 0: on the hybrid preset, detours taken while frontier is left
+   cost more travel than the exchange saved; see DEFAULTS for the measurements.)
    When the robot reaches the predicted spot and k is not in contact, it walks along k's route
    toward k's goal for at most `search_steps` decisions, then gives k up until fresher news of it
    arrives (through a teammate, by information hopping).
@@ -53,7 +55,7 @@ import numpy as np
 from scipy.sparse.csgraph import dijkstra
 
 from ir2swarm.planners.base import Decision, RobotView, check_params
-from ir2swarm.planners.common import MOTION_DEFAULTS, GraphPlanner
+from ir2swarm.planners.common import MOTION_DEFAULTS, GraphPlanner, split_route
 from ir2swarm.sim import TeammateRecord
 
 DEFAULTS = {
@@ -118,7 +120,7 @@ def plan_progress(rec, now: int, default_speed: float) -> tuple[np.ndarray, int,
     how many steps ago it should have finished the plan (<= 0 while it is still on it).
 
     Along the route it advances one waypoint per step since the step the route was planned
-    (waypoint i is reached at step planned + i: routes are followed one graph edge per decision),
+    (waypoint i is reached at step planned + i: the shared route holds one point per decision),
     past the route's end along the tour at its shared speed (cells per step; `default_speed` when
     unshared), clamped at the end. Without a route the polyline is its last known position."""
     intent = rec.intent or {}
@@ -303,7 +305,7 @@ class PursuitPlanner(GraphPlanner):
         return view.distance / view.step if view.step > 0 and view.distance > 0 else 20.0
 
     def intent(self, view: RobotView, route_from: tuple[int, int] | None, done: bool) -> dict:
-        route = ([list(route_from)] + [list(p) for p in self.route]) if route_from is not None and self.route else []
+        route = split_route([route_from] + self.route, self.max_hop) if route_from is not None and self.route else []
         out = {
             "goal": list(self.goal) if self.goal is not None else None,
             "route": route,
