@@ -77,9 +77,10 @@ DEFAULTS = {
     "tour_length": 4,  # clusters after the goal shared as the planned tour
     "share_clusters": 24,  # frontier clusters shared (nearest first) for teammates searching for us
     # -- pursuit
-    # Detours while there is frontier to explore: measured net-negative on 24 hybrid maps (D with
-    # give = get = 0.005 and waste 1: 1358; 0.002: 1218; 0.001: 1223; all 0: 1141), so off by
-    # default: robots pursue teammates once their own work runs out (see choose_pursuit).
+    # Detours while there is frontier to explore: measured net-negative on 24 hybrid maps (eval
+    # seed 7; D with give = get = 0.005 and waste 1: 1358; give = get = 0, waste 1: 1246; with
+    # waste 0, give = get = 0.002: 1218, 0.001: 1223, 0: 1141), so off by default: robots pursue
+    # teammates once their own work runs out (see choose_pursuit).
     "value_give": 0.0,  # travel cells one map cell we would hand over is worth
     "value_get": 0.0,  # travel cells one map cell the teammate found since contact is worth
     "gain_cap_steps": 20,  # the teammate's finds are estimated for at most this many steps
