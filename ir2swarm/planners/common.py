@@ -17,13 +17,14 @@ from ir2swarm.graph.combined import walk as path_nodes  # node indices source ->
 from ir2swarm.planners.base import Planner, RobotView
 
 SQRT2 = float(np.sqrt(2.0))
+HOP_SLACK = 1.25  # a leg up to this many hops long is driven in one move (no stub hops)
 
 # Knobs every graph planner accepts (merged into each planner's DEFAULTS).
 MOTION_DEFAULTS = {
     # Longest move per decision, in graph node spacings (0 = a whole graph edge). The simulator
     # senses where a move ends, so shorter hops along the same route see more and re-decide sooner,
     # for more steps (the paper's robots move ~12 cells per step on 500-cell maps). Measured on 24
-    # hybrid maps (spacing 10.2 cells) with `nearest`, D by hop length in cells: whole edges -> 1431,
+    # hybrid maps (spacing 10 cells) with `nearest`, D by hop length in cells: whole edges -> 1431,
     # 10 -> 1160 (4% over the step budget), 15 -> 1273, 20 -> 1417.
     "max_hop_spacings": 1.5,
     # Split a leg only where frontier lies within this many cells of the split point (0: always).
@@ -121,7 +122,7 @@ class GraphPlanner(Planner):
         nxt = np.asarray(self.route[0], dtype=float)
         start = np.asarray(here, dtype=float)
         length = float(np.hypot(*(nxt - start)))
-        if self.max_hop <= 0 or length <= self.max_hop * 1.25:  # no short remainder hops
+        if self.max_hop <= 0 or length <= self.max_hop * HOP_SLACK:
             return
         mid = np.floor(start + (nxt - start) * (self.max_hop / length) + 0.5).astype(np.int64)
         if self.split_radius > 0 and not self._frontier_near(mid, self.split_radius):
@@ -155,11 +156,11 @@ class GraphPlanner(Planner):
 
 def hop_count(length: np.ndarray, max_hop: float) -> np.ndarray:
     """Decisions to drive straight segments of these lengths when a move may span max_hop cells
-    (0: any length) and a remainder below a quarter hop is not split off."""
+    (0: any length) and a leg up to HOP_SLACK hops is driven whole."""
     length = np.asarray(length, dtype=float)
     if max_hop <= 0:
         return np.ones(length.shape, dtype=np.int64)
-    return 1 + np.maximum(0, np.ceil((length - 1.25 * max_hop) / max_hop)).astype(np.int64)
+    return 1 + np.maximum(0, np.ceil((length - HOP_SLACK * max_hop) / max_hop)).astype(np.int64)
 
 
 def split_route(points: list, max_hop: float) -> list[list[int]]:
@@ -170,7 +171,7 @@ def split_route(points: list, max_hop: float) -> list[list[int]]:
     for b in points[1:]:
         a = np.asarray(out[-1], dtype=float)
         b = np.asarray(b, dtype=float)
-        while max_hop > 0 and np.hypot(*(b - a)) > 1.25 * max_hop:
+        while max_hop > 0 and np.hypot(*(b - a)) > HOP_SLACK * max_hop:
             a = np.floor(a + (b - a) * (max_hop / np.hypot(*(b - a))) + 0.5)
             out.append([int(a[0]), int(a[1])])
         out.append([int(b[0]), int(b[1])])
