@@ -14,7 +14,7 @@ from scipy.sparse.csgraph import dijkstra
 from ir2swarm.belief import FREE
 from ir2swarm.graph import CombinedGraph, GraphParams, HierarchicalGraph, segments_clear
 from ir2swarm.graph.combined import walk as path_nodes  # node indices source -> goal ([] if unreachable)
-from ir2swarm.planners.base import Planner, RobotView
+from ir2swarm.planners.base import Planner, RobotView, check_params
 
 SQRT2 = float(np.sqrt(2.0))
 HOP_SLACK = 1.25  # a leg up to this many hops long is driven in one move (no stub hops)
@@ -44,9 +44,10 @@ class GraphPlanner(Planner):
         self._sent: dict[int, int] = {}  # peer -> our global-graph version it has
         self.visited: set[int] = set()  # node ids this robot stood on (the guidepost feature)
         self.route: list[tuple[int, int]] = []  # committed waypoints, current position first
-        spacings = float(self.params.get("max_hop_spacings", MOTION_DEFAULTS["max_hop_spacings"]))
-        self.max_hop = spacings * self.graph.params.node_spacing  # cells (0: whole edges)
-        self.split_radius = float(self.params.get("split_radius", MOTION_DEFAULTS["split_radius"]))
+        # (each planner checks all its knobs; these are checked here too, before first use)
+        motion = check_params(self.name, {k: v for k, v in self.params.items() if k in MOTION_DEFAULTS}, MOTION_DEFAULTS)
+        self.max_hop = motion["max_hop_spacings"] * self.graph.params.node_spacing  # cells (0: whole edges)
+        self.split_radius = motion["split_radius"]
         self._frontier: np.ndarray | None = None
 
     # -- graph upkeep ------------------------------------------------------------------------------
@@ -119,16 +120,15 @@ class GraphPlanner(Planner):
 
     def _cap_hop(self, here: tuple[int, int]) -> None:
         """Split the move to route[0] at max_hop cells when both pieces stay clear."""
-        nxt = np.asarray(self.route[0], dtype=float)
-        start = np.asarray(here, dtype=float)
-        length = float(np.hypot(*(nxt - start)))
-        if self.max_hop <= 0 or length <= self.max_hop * HOP_SLACK:
+        nxt = np.asarray(self.route[0], dtype=np.int64)
+        start = np.asarray(here, dtype=np.int64)
+        mid = hop_end(start, nxt, self.max_hop)
+        if mid is None:
             return
-        mid = np.floor(start + (nxt - start) * (self.max_hop / length) + 0.5).astype(np.int64)
         if self.split_radius > 0 and not self._frontier_near(mid, self.split_radius):
             return  # nothing new to see there: drive the whole leg
-        a = np.stack([start.astype(np.int64), mid])
-        b = np.stack([mid, nxt.astype(np.int64)])
+        a = np.stack([start, mid])
+        b = np.stack([mid, nxt])
         if segments_clear(self.graph.free, a, b).all():
             self.route.insert(0, (int(mid[0]), int(mid[1])))
 
@@ -154,6 +154,17 @@ class GraphPlanner(Planner):
         return int(g.xy[index, 0]), int(g.xy[index, 1])
 
 
+def hop_end(start, target, max_hop: float) -> np.ndarray | None:
+    """Where one hop from `start` toward `target` ends (cell, int64), or None when the leg is
+    driven whole (no limit, or at most HOP_SLACK hops long)."""
+    a = np.asarray(start, dtype=float)
+    b = np.asarray(target, dtype=float)
+    length = float(np.hypot(*(b - a)))
+    if max_hop <= 0 or length <= HOP_SLACK * max_hop:
+        return None
+    return np.floor(a + (b - a) * (max_hop / length) + 0.5).astype(np.int64)
+
+
 def hop_count(length: np.ndarray, max_hop: float) -> np.ndarray:
     """Decisions to drive straight segments of these lengths when a move may span max_hop cells
     (0: any length) and a leg up to HOP_SLACK hops is driven whole."""
@@ -169,11 +180,8 @@ def split_route(points: list, max_hop: float) -> list[list[int]]:
     "point i at step planned + i")."""
     out = [list(map(int, points[0]))] if len(points) else []
     for b in points[1:]:
-        a = np.asarray(out[-1], dtype=float)
-        b = np.asarray(b, dtype=float)
-        while max_hop > 0 and np.hypot(*(b - a)) > HOP_SLACK * max_hop:
-            a = np.floor(a + (b - a) * (max_hop / np.hypot(*(b - a))) + 0.5)
-            out.append([int(a[0]), int(a[1])])
+        while (mid := hop_end(out[-1], b, max_hop)) is not None:
+            out.append([int(mid[0]), int(mid[1])])
         out.append([int(b[0]), int(b[1])])
     return out
 
