@@ -66,6 +66,26 @@ class StepInfo:
     bytes_sent: int = 0
 
 
+def hop_records(members: list[int], fresh: dict[int, TeammateRecord],
+                tables: dict[int, dict[int, TeammateRecord]], n_robots: int) -> None:
+    """Information hopping within one connected component (sorted `members`), in place: every member
+    takes the fresh record of each other member, and for each absent teammate the freshest word any
+    member holds (ties: the first member's). `tables[m]` is member m's id -> record table. The
+    simulator and the robot agents (`robot_agent`) both call this, so their records agree."""
+    for k in range(n_robots):
+        if k in fresh:
+            best = fresh[k]
+        else:
+            known = [tables[m][k] for m in members if k in tables[m]]
+            if not known:
+                continue
+            best = max(known, key=lambda rec: rec.step)
+        for m in members:
+            table = tables[m]
+            if m != k and (k not in table or table[k].step <= best.step):
+                table[k] = best
+
+
 def comms_from_config(cfg: CommsConfig):
     if cfg.model == "proximity":
         return make_model("proximity", range_cells=cfg.range)
@@ -251,18 +271,7 @@ class Simulator:
                 for o in members:
                     if o != r.id:
                         r.last_contact[o] = step
-            # information hopping: the freshest word on each absent teammate wins
-            for k in range(len(self.robots)):
-                if k in fresh:
-                    best = fresh[k]
-                else:
-                    known = [r.teammates[k] for r in robots if k in r.teammates]
-                    if not known:
-                        continue
-                    best = max(known, key=lambda rec: rec.step)
-                for r in robots:
-                    if r.id != k and (k not in r.teammates or r.teammates[k].step <= best.step):
-                        r.teammates[k] = best
+            hop_records(members, fresh, {r.id: r.teammates for r in robots}, len(self.robots))
 
     # -- views -----------------------------------------------------------------------------------
     def positions(self) -> np.ndarray:
