@@ -9,7 +9,7 @@ from ir2swarm.eval.harness import run_eval
 from ir2swarm.maps import generate, save_png
 
 EPISODE_FIELDS = {"map", "success", "steps", "distance", "distance_max", "explored", "map_area_std", "plan_ms",
-                  "connected_fraction"}
+                  "connected_fraction", "distance_floor"}
 SUMMARY_FIELDS = {"success_rate", "steps_mean", "distance_max_mean", "distance_max_std", "plan_ms_median", "episodes"}
 
 
@@ -40,6 +40,7 @@ def test_nearest_finishes_tiny_maps_and_reports_every_field(tiny_maps):
         assert EPISODE_FIELDS <= set(ep)
         assert ep["success"] and ep["steps"] < 120
         assert len(ep["distance"]) == 3 and ep["distance_max"] == max(ep["distance"]) > 0
+        assert 0 < ep["distance_floor"] <= ep["distance_max"]  # nobody beats the physical floor
         assert min(ep["explored"]) >= 99.0
         assert 0.0 <= ep["connected_fraction"] <= 1.0 and ep["plan_ms"] > 0
     assert result["summary"]["success_rate"] == 1.0
@@ -72,7 +73,7 @@ def test_cli_eval_and_compare_write_json_table_and_chart(tiny_maps, tmp_path, ca
     png = tmp_path / "cmp.png"
     assert main(["eval", "compare", str(out), str(out), "--png", str(png)]) == 0
     text = capsys.readouterr().out
-    assert "S(%)" in text and text.count("nearest") >= 2
+    assert "S(%)" in text and "D/floor" in text and text.count("nearest") >= 2
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
 

@@ -17,7 +17,7 @@ def label_of(result: dict, path: str) -> str:
 
 
 def comparison_rows(results: list[tuple[str, dict]]) -> list[list[str]]:
-    rows = [["Planner", "Episodes", "S(%)", "Steps", "D (cells)", "D success-only", "Map std (%)", "Connected", "Plan ms"]]
+    rows = [["Planner", "Episodes", "S(%)", "Steps", "D (cells)", "D success-only", "D/floor", "Map std (%)", "Connected", "Plan ms"]]
     for label, res in results:
         s = res["summary"]
         rows.append([
@@ -27,6 +27,7 @@ def comparison_rows(results: list[tuple[str, dict]]) -> list[list[str]]:
             _fmt(s["steps_mean"]),
             _fmt(s["distance_max_mean"], 0, s["distance_max_std"]),
             _fmt(s.get("distance_max_mean_success"), 0, s.get("distance_max_std_success")),
+            _fmt(s.get("distance_over_floor_mean"), 2),
             _fmt(s.get("map_area_std_mean"), 2),
             _fmt(s.get("connected_fraction_mean"), 2),
             _fmt(s["plan_ms_median"], 2),

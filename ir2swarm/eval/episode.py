@@ -9,6 +9,7 @@ from typing import Callable
 import numpy as np
 
 from ir2swarm.config import Config
+from ir2swarm.eval.floor import distance_floor
 from ir2swarm.maps import GroundTruth
 from ir2swarm.planners import make_planner
 from ir2swarm.planners.base import Planner, RobotView
@@ -25,14 +26,21 @@ def views(sim: Simulator, info: StepInfo) -> list[RobotView]:
 
 
 def exchange(planners: list[Planner], info: StepInfo) -> None:
-    """Connected planners share their bulky state (graphs) over the live component."""
+    """Connected planners share their bulky state (graphs) over the live component. Two phases,
+    as a distributed team can do it: every payload is collected first, then each receiver takes
+    them in sender order (what a robot receives never changes what it sends in the same step)."""
     for comp in info.components:
+        payloads = {(j, i): planners[j].share(i) for j in comp for i in comp if i != j}
         for i in comp:
             for j in comp:
-                if i != j:
-                    payload = planners[j].share(i)
-                    if payload is not None:
-                        planners[i].receive(j, payload)
+                if i != j and payloads[j, i] is not None:
+                    planners[i].receive(j, payloads[j, i])
+
+
+def team_planner(name: str, robot_id: int, n_robots: int, gt_shape, cfg: Config, seed: int) -> Planner:
+    """Robot `robot_id`'s planner for an episode seeded with `seed` (also built by `robot_agent`)."""
+    rng = np.random.default_rng(np.random.SeedSequence(seed).spawn(n_robots)[robot_id])
+    return make_planner(name, robot_id, n_robots, gt_shape, cfg.planner, rng, graph=cfg.graph)
 
 
 def run_episode(gt: GroundTruth, planner: str, cfg: Config, seed: int,
@@ -40,8 +48,7 @@ def run_episode(gt: GroundTruth, planner: str, cfg: Config, seed: int,
     sim = Simulator(cfg.sim, cfg.comms)
     info = sim.reset(gt, seed=seed)
     n = len(sim.robots)
-    rngs = [np.random.default_rng(s) for s in np.random.SeedSequence(seed).spawn(n)]
-    planners = [make_planner(planner, i, n, gt.shape, cfg.planner, rngs[i], graph=cfg.graph) for i in range(n)]
+    planners = [team_planner(planner, i, n, gt.shape, cfg, seed) for i in range(n)]
     plan_ms: list[float] = []
     connected_pairs = []
     while not (info.done or info.truncated):
@@ -71,6 +78,8 @@ def run_episode(gt: GroundTruth, planner: str, cfg: Config, seed: int,
         "steps": info.step,
         "distance": distance,
         "distance_max": max(distance),
+        # no team can finish with D below this (see ir2swarm.eval.floor)
+        "distance_floor": round(distance_floor(gt.free, gt.start, cfg.sim.sensor_range), 2),
         "explored": explored,
         "explored_self": explored_self,
         "map_area_std": float(np.std(explored_self)),

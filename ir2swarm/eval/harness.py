@@ -65,11 +65,18 @@ def summarize(episodes: list[dict]) -> dict:
         "distance_max_std": statistics.pstdev(dmax),
         "distance_max_mean_success": statistics.fmean(d_ok) if d_ok else None,
         "distance_max_std_success": statistics.pstdev(d_ok) if d_ok else None,
+        "distance_over_floor_mean": _over_floor(episodes),
         "map_area_std_mean": statistics.fmean(e["map_area_std"] for e in episodes),
         "connected_fraction_mean": statistics.fmean(e["connected_fraction"] for e in episodes),
         "plan_ms_median": statistics.median(e["plan_ms"] for e in episodes),
         "collisions": sum(e.get("collisions", 0) for e in episodes),
     }
+
+
+def _over_floor(episodes: list[dict]) -> float | None:
+    """Mean of D / distance_floor over episodes that record a positive floor (older JSONs: None)."""
+    ratios = [e["distance_max"] / e["distance_floor"] for e in episodes if e.get("distance_floor")]
+    return statistics.fmean(ratios) if ratios else None
 
 
 def run_eval(cfg: Config, progress: bool = True) -> dict:
