@@ -58,12 +58,26 @@ class EvalConfig:
 
 
 @dataclass
+class RuntimeConfig:
+    """The Zenoh runtime (`ir2swarm launch`, world_server, robot_agent, comms_broker); seconds."""
+
+    lockstep: bool = True  # a tick waits for every live robot (False: free-run at realtime_hz)
+    realtime_hz: float = 5.0  # tick rate when not in lockstep
+    tick_timeout: float = 10.0  # longest wait for a robot's answer (or the radio) in one tick
+    startup_timeout: float = 60.0  # longest wait for every process to come up
+    resend_after: float = 1.0  # re-publish a tick's observation to a robot that has not answered
+    grace: float = 3.0  # on stop: wait this long before terminate, and again before kill
+    max_queue_ticks: int = 10  # broker: drop a message held this long on a down link
+
+
+@dataclass
 class Config:
     sim: SimConfig = field(default_factory=SimConfig)
     comms: CommsConfig = field(default_factory=CommsConfig)
     eval: EvalConfig = field(default_factory=EvalConfig)
     graph: dict[str, Any] = field(default_factory=dict)  # GraphParams overrides, checked there
     planner: dict[str, Any] = field(default_factory=dict)  # planner-specific knobs, checked there
+    runtime: RuntimeConfig = field(default_factory=RuntimeConfig)
 
 
 def _check(tp: Any, value: Any, key: str) -> Any:
