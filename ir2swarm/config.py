@@ -76,8 +76,31 @@ class Config:
     comms: CommsConfig = field(default_factory=CommsConfig)
     eval: EvalConfig = field(default_factory=EvalConfig)
     graph: dict[str, Any] = field(default_factory=dict)  # GraphParams overrides, checked there
-    planner: dict[str, Any] = field(default_factory=dict)  # planner-specific knobs, checked there
+    planner: dict[str, Any] = field(default_factory=dict)  # knobs for whichever planner runs, checked there
+    # knobs per planner name, over `planner` for that planner only (see planner_params)
+    planners: dict[str, dict[str, Any]] = field(default_factory=dict)
     runtime: RuntimeConfig = field(default_factory=RuntimeConfig)
+
+
+def planner_params(cfg: Config, name: str) -> dict[str, Any]:
+    """The knobs planner `name` runs with: the top-level `planner:` section (whichever planner
+    runs), then `planners: {name: ...}` over it, so a preset can tune each baseline on its own."""
+    return {**cfg.planner, **cfg.planners.get(name, {})}
+
+
+def check_planners(sections: dict[str, Any]) -> None:
+    """`planners:` names and keys: an unknown planner or knob is a ConfigError naming it."""
+    from ir2swarm.planners import REGISTRY, planner_defaults
+
+    names = typing.get_args(typing.get_type_hints(EvalConfig)["planner"])
+    for name, knobs in sections.items():
+        if name not in names or name not in REGISTRY:
+            raise ConfigError(f"planners.{name}: unknown planner (expected one of: {', '.join(sorted(REGISTRY))})")
+        if not isinstance(knobs, dict):
+            raise ConfigError(f"planners.{name}: expected a mapping, got {type(knobs).__name__}")
+        from ir2swarm.planners.base import check_params
+
+        check_params(name, knobs, planner_defaults(name), prefix=f"planners.{name}")
 
 
 def _check(tp: Any, value: Any, key: str) -> Any:
@@ -177,6 +200,8 @@ def load_config(path: str | Path | None = None, overrides: dict | None = None) -
         else:
             data[section] = values
     try:
-        return from_dict(Config, data)
+        cfg = from_dict(Config, data)
+        check_planners(cfg.planners)
+        return cfg
     except ConfigError as exc:
         raise ConfigError(f"{path}: {exc}" if path else str(exc)) from None

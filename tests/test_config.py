@@ -45,3 +45,38 @@ def test_unreadable_and_invalid_yaml_are_config_errors(tmp_path):
     bad.write_text("sim: [unclosed\n")
     with pytest.raises(ConfigError, match="not valid YAML"):
         load_config(bad)
+
+
+def test_planners_section_overrides_the_shared_planner_knobs_for_that_planner_only(tmp_path):
+    from ir2swarm.config import planner_params
+
+    path = tmp_path / "p.yaml"
+    path.write_text("planner:\n  split_radius: 70\n  max_hop_spacings: 2.0\n"
+                    "planners:\n  preplanned:\n    budget: 120\n    split_radius: 0\n")
+    cfg = load_config(path)
+    assert planner_params(cfg, "preplanned") == {"split_radius": 0.0, "max_hop_spacings": 2.0, "budget": 120}
+    assert planner_params(cfg, "nearest") == {"split_radius": 70.0, "max_hop_spacings": 2.0}
+
+
+def test_planners_section_reaches_the_planner_an_episode_builds():
+    from ir2swarm.eval.episode import team_planner
+
+    cfg = load_config(overrides={"planners": {"preplanned": {"budget": 33}}})
+    assert team_planner("preplanned", 0, 2, (100, 100), cfg, seed=0).knobs["budget"] == 33
+    assert "budget" not in team_planner("nearest", 0, 2, (100, 100), cfg, seed=0).knobs
+
+
+@pytest.mark.parametrize(
+    "text, key",
+    [
+        ("planners:\n  prepalnned:\n    budget: 120\n", "planners.prepalnned"),
+        ("planners:\n  preplanned:\n    rendezvous_budget: 120\n", "planners.preplanned.rendezvous_budget"),
+        ("planners:\n  preplanned:\n    budget: soon\n", "planners.preplanned.budget"),
+        ("planners:\n  nearest: 3\n", "planners.nearest"),
+    ],
+)
+def test_bad_planners_sections_name_the_key(tmp_path, text, key):
+    path = tmp_path / "bad.yaml"
+    path.write_text(text)
+    with pytest.raises(ConfigError, match=key.replace(".", r"\.")):
+        load_config(path)

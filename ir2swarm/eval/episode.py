@@ -8,7 +8,7 @@ from typing import Callable
 
 import numpy as np
 
-from ir2swarm.config import Config
+from ir2swarm.config import Config, planner_params
 from ir2swarm.eval.floor import distance_floor
 from ir2swarm.maps import GroundTruth
 from ir2swarm.planners import make_planner
@@ -40,7 +40,7 @@ def exchange(planners: list[Planner], info: StepInfo) -> None:
 def team_planner(name: str, robot_id: int, n_robots: int, gt_shape, cfg: Config, seed: int) -> Planner:
     """Robot `robot_id`'s planner for an episode seeded with `seed` (also built by `robot_agent`)."""
     rng = np.random.default_rng(np.random.SeedSequence(seed).spawn(n_robots)[robot_id])
-    return make_planner(name, robot_id, n_robots, gt_shape, cfg.planner, rng, graph=cfg.graph)
+    return make_planner(name, robot_id, n_robots, gt_shape, planner_params(cfg, name), rng, graph=cfg.graph)
 
 
 def run_episode(gt: GroundTruth, planner: str, cfg: Config, seed: int,

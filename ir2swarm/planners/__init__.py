@@ -25,9 +25,16 @@ def planner_class(name: str) -> type[Planner]:
     return getattr(importlib.import_module(module), cls)
 
 
+def planner_defaults(name: str) -> dict:
+    """Every knob planner `name` accepts, with its default (its module's DEFAULTS)."""
+    import sys
+
+    return dict(getattr(sys.modules[planner_class(name).__module__], "DEFAULTS", {}))
+
+
 def make_planner(name: str, robot_id: int, n_robots: int, map_shape, params: dict | None = None,
                  rng: np.random.Generator | None = None, graph: dict | None = None) -> Planner:
     return planner_class(name)(robot_id, n_robots, map_shape, params or {}, rng, graph=graph or {})
 
 
-__all__ = ["Decision", "Planner", "RobotView", "REGISTRY", "make_planner", "planner_class"]
+__all__ = ["Decision", "Planner", "RobotView", "REGISTRY", "make_planner", "planner_class", "planner_defaults"]

@@ -67,18 +67,19 @@ class Planner(ABC):
         """Fold in what a connected teammate shared."""
 
 
-def check_params(name: str, params: dict, defaults: dict) -> dict:
-    """Planner knobs from a config: unknown keys and wrong types are errors naming the key."""
+def check_params(name: str, params: dict, defaults: dict, prefix: str = "planner") -> dict:
+    """Planner knobs from a config: unknown keys and wrong types are errors naming the key
+    (`prefix.key`: the config section they came from)."""
     from ir2swarm.config import ConfigError
 
     out = dict(defaults)
     for key, value in params.items():
         if key not in defaults:
-            raise ConfigError(f"planner.{key}: unknown key for planner '{name}' (expected one of: {', '.join(sorted(defaults))})")
+            raise ConfigError(f"{prefix}.{key}: unknown key for planner '{name}' (expected one of: {', '.join(sorted(defaults))})")
         want = type(defaults[key])
         if want is float and isinstance(value, int) and not isinstance(value, bool):
             value = float(value)
         if not isinstance(value, want) or (want is int and isinstance(value, bool)):
-            raise ConfigError(f"planner.{key}: expected {want.__name__}, got {value!r}")
+            raise ConfigError(f"{prefix}.{key}: expected {want.__name__}, got {value!r}")
         out[key] = value
     return out
