@@ -1,0 +1,105 @@
+"""`ir2`: the learned IR2 policy as a planner (greedy at inference, sampled in training).
+
+Each decision: keep the hierarchical graph current (the same `GraphPlanner` upkeep and graph
+swapping as the baselines), build the IR2 observation, let the attention network pick one of the
+K action slots (the current node and its graph neighbours), and drive toward that node with the
+same hop-limited, collision-checked motion as every baseline (`max_hop_spacings`), so comparisons
+are fair. It decides every step: a robot stopped part-way along a long edge sees its nearest node
+as "current" and usually picks the node it was heading for.
+
+Like the baselines it grows the graph toward the frontier when no node sees any
+(`bridge_to_frontier`), so a policy is never left without a useful action.
+
+`prepare` / `act` split a decision so a training rollout can batch the network over all robots
+(and a teacher can label the same observation).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+
+from ir2swarm.graph import CombinedGraph
+from ir2swarm.observation import Observation, ObservationParams, build_observation
+from ir2swarm.planners.base import Decision, RobotView, check_params
+from ir2swarm.planners.common import MOTION_DEFAULTS, GraphPlanner
+from ir2swarm.policy import GraphInput, collate, from_observation, load_model
+
+DEFAULTS = {
+    **MOTION_DEFAULTS,
+    "checkpoint": "",  # model file; "" = $IR2SWARM_MODEL or models/ir2.pt
+    "map_surplus": True,  # False: the ablation (feature zeroed; train it the same way)
+    "sample": False,  # sample the action (training) instead of taking the most likely one
+}
+
+
+@dataclass
+class Prepared:
+    graph: CombinedGraph
+    obs: Observation
+    inputs: GraphInput
+
+
+class IR2Planner(GraphPlanner):
+    name = "ir2"
+
+    def __init__(self, *args, policy=None, **kwargs):
+        super().__init__(*args, **kwargs)
+        self.knobs = check_params(self.name, self.params, DEFAULTS)
+        self.obs_params = ObservationParams()
+        self._policy = policy  # injected by training; else loaded lazily from the model file
+        self.last: Prepared | None = None
+        self.last_slot: int | None = None
+
+    @property
+    def policy(self):
+        if self._policy is None:
+            self._policy, _ = load_model(self.knobs["checkpoint"] or None)
+            if torch.get_num_threads() > 1 and not torch.jit.is_scripting():
+                torch.set_num_threads(1)  # one robot, one core: batch-1 forwards gain nothing from threads
+        return self._policy
+
+    # -- one decision in two halves ----------------------------------------------------------------
+    def prepare(self, view: RobotView) -> Prepared | None:
+        g = self.refresh(view)
+        if len(g) == 0:
+            return None
+        if not (g.utility > 0).any() and view.belief.frontier.any() and self.bridge_to_frontier(view):
+            g = self.graph.combined
+        obs = build_observation(g, view.position, view.teammates, view.belief.free_cells, self.visited_ids(),
+                                self.obs_params, map_surplus=self.knobs["map_surplus"])
+        self.last = Prepared(g, obs, from_observation(obs))
+        return self.last
+
+    def act(self, view: RobotView, prep: Prepared | None, slot: int) -> Decision:
+        self.last_slot = slot
+        if prep is None:
+            return Decision(None)
+        node = int(prep.obs.neighbor_indices[slot])
+        if node < 0:
+            raise ValueError(f"slot {slot} is empty")
+        return Decision(self.drive_to(view.position, self.waypoint(prep.graph, node)))
+
+    def choose(self, prep: Prepared) -> int:
+        with torch.no_grad():
+            logits = self.policy(collate([prep.inputs]))[0]
+        if self.knobs["sample"]:
+            p = torch.softmax(logits, dim=-1).numpy().astype(np.float64)
+            return int(self.rng.choice(len(p), p=p / p.sum()))
+        return int(torch.argmax(logits))
+
+    def decide(self, view: RobotView) -> Decision:
+        prep = self.prepare(view)
+        return self.act(view, prep, self.choose(prep) if prep is not None else 0)
+
+    def drive_to(self, position, node_xy: tuple[int, int]) -> tuple[int, int] | None:
+        """One hop toward a neighbour node (the route is that single edge, cut like the baselines')."""
+        here = (int(position[0]), int(position[1]))
+        if here == node_xy:
+            self.route = []
+            return None
+        self.route = [node_xy]
+        self._cap_hop(here)
+        return self.route[0]

@@ -1,0 +1,119 @@
+"""Training configuration (`configs/train-*.yaml`), loaded strictly like every other config.
+
+Defaults are the authors' SAC figures where the paper or their code gives one; what the CPU budget
+made us change is set in the YAML presets, with the reason beside it.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Optional
+
+import yaml
+
+from ir2swarm.config import Config, ConfigError, from_dict
+from ir2swarm.train.reward import RewardConfig
+
+
+@dataclass
+class MapsConfig:
+    kinds: list[str] = field(default_factory=lambda: ["simple", "corridor"])
+    folder: Optional[str] = None  # --maps DIR: PNGs mixed in (e.g. ../shared/maps/ir2-train/corridor)
+    folder_share: float = 0.5  # share of episodes drawn from the folder when one is given
+    robots: list[int] = field(default_factory=lambda: [3, 5])  # inclusive range
+    max_steps: int = 196
+
+
+@dataclass
+class BCConfig:
+    """Warm start: behaviour cloning from a teacher planner, DAgger-style (Ross et al. 2011)."""
+
+    teacher: str = "pursuit"
+    episodes: int = 200  # episodes of this phase (0 = skip it)
+    beta_start: float = 1.0  # chance the teacher drives a robot's step (first episode) ...
+    beta_end: float = 0.0  # ... falling linearly to this at the end of the phase
+    lr: float = 3e-4
+    batch: int = 64
+    updates_per_episode: int = 40
+    dataset: int = 60000  # most recent (observation, teacher slot) pairs kept
+
+
+@dataclass
+class SACConfig:
+    """Discrete SAC (Christodoulou 2019) with twin Q and automatic entropy tuning."""
+
+    episodes: int = 0  # episodes of this phase after BC (0 = skip it)
+    gamma: float = 0.995
+    replay: int = 10000
+    learning_starts: int = 2000
+    batch: int = 128
+    lr: float = 1e-5
+    alpha_lr: float = 1e-4
+    target_entropy_scale: float = 0.05  # target entropy = scale * ln(K)
+    init_log_alpha: float = -2.0  # stage 1; the authors use -6 in stage 2
+    updates_per_episode: int = 8
+    target_copy_every: int = 64  # hard target update, in gradient steps
+    policy_clip: float = 5.0
+    critic_clip: float = 2000.0
+    critic_warmup: int = 0  # gradient steps that train only the critics (after a BC warm start)
+    bc_weight: float = 0.0  # keeps the policy near the teacher's choice while the critics are young
+
+
+@dataclass
+class ValidationConfig:
+    kind: str = "hybrid"
+    episodes: int = 6
+    seed: int = 900001  # its own stream: disjoint from training and evaluation seeds
+    robots: int = 4
+    max_steps: int = 196
+    every_minutes: float = 10.0
+
+
+@dataclass
+class TrainConfig:
+    stage: int = 1
+    network: str = "small"
+    init_from: Optional[str] = None  # stage 2: stage 1's checkpoint (weights only)
+    out: str = "models/train/stage1"  # checkpoint.pt, log.csv, curve.png (commit them)
+    seed: int = 1
+    workers: int = 1  # Ray rollout actors (0 = roll out in the driver process)
+    map_surplus: bool = True  # False = the ablation: feature zeroed and no r_s reward
+    checkpoint_minutes: float = 3.0
+    maps: MapsConfig = field(default_factory=MapsConfig)
+    bc: BCConfig = field(default_factory=BCConfig)
+    sac: SACConfig = field(default_factory=SACConfig)
+    reward: RewardConfig = field(default_factory=RewardConfig)
+    validation: ValidationConfig = field(default_factory=ValidationConfig)
+    env: dict[str, Any] = field(default_factory=dict)  # the usual Config (sim/comms/graph/planner)
+
+    def env_config(self, max_steps: int | None = None) -> Config:
+        data = {k: dict(v) if isinstance(v, dict) else v for k, v in self.env.items()}
+        data.setdefault("sim", {})
+        if max_steps is not None:
+            data["sim"]["max_steps"] = max_steps
+        return from_dict(Config, data, "env")
+
+
+def load_train_config(path: str | Path | None, overrides: dict | None = None) -> TrainConfig:
+    data: dict = {}
+    if path is not None:
+        p = Path(path)
+        try:
+            data = yaml.safe_load(p.read_text()) or {}
+        except OSError as exc:
+            raise ConfigError(f"{p}: cannot read config ({exc.strerror or exc})") from exc
+        except yaml.YAMLError as exc:
+            raise ConfigError(f"{p}: not valid YAML ({exc})") from exc
+        if not isinstance(data, dict):
+            raise ConfigError(f"{p}: a config file must hold a mapping at the top level")
+    data.update(overrides or {})
+    try:
+        cfg = from_dict(TrainConfig, data)
+        cfg.env_config()  # the nested simulator config is checked now, not an hour into training
+    except ConfigError as exc:
+        raise ConfigError(f"{path}: {exc}" if path else str(exc)) from None
+    lo, hi = cfg.maps.robots if len(cfg.maps.robots) == 2 else (0, -1)
+    if not 1 <= lo <= hi:
+        raise ConfigError(f"maps.robots: need [min, max] with 1 <= min <= max, got {cfg.maps.robots}")
+    return cfg

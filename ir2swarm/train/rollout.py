@@ -1,0 +1,100 @@
+"""Rollout workers: run whole episodes with the current weights and hand back what the learner needs.
+
+`Rollouts` is a plain class; `ir2swarm.train.trainer` wraps it as a Ray actor (`num_cpus=1`) or
+calls it in-process (`workers: 0`, tests). Modes:
+  dagger  the student acts greedily, the teacher drives each robot's step with probability beta;
+          every observation comes back with the teacher's slot (the DAgger relabelling)
+  sac     actions sampled from the policy; transitions (s, a, r, s', done) come back, with the
+          teacher's slot where a teacher is configured (for an optional BC term)
+  greedy  no learning data: the policy's greedy episode and its metrics (validation)
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+import torch
+
+from ir2swarm.maps import generate, load_map
+from ir2swarm.policy import PolicyNet, collate, net_config
+from ir2swarm.train.config import TrainConfig
+from ir2swarm.train.env import SwarmEnv
+
+
+def load_episode_map(spec: dict):
+    return load_map(spec["path"]) if "path" in spec else generate(spec["kind"], int(spec["map_seed"]))
+
+
+class Rollouts:
+    def __init__(self, cfg_dict: dict, worker_id: int = 0):
+        from ir2swarm.config import from_dict
+
+        torch.set_num_threads(1)
+        self.cfg: TrainConfig = from_dict(TrainConfig, cfg_dict)
+        self.worker_id = worker_id
+        self.policy = PolicyNet(net_config(self.cfg.network))
+        self.policy.eval()
+
+    def set_weights(self, state: dict) -> None:
+        self.policy.load_state_dict(state)
+
+    def run(self, spec: dict, state: dict | None = None) -> dict:
+        if state is not None:
+            self.set_weights(state)
+        t0 = time.perf_counter()
+        mode = spec["mode"]
+        cfg = self.cfg
+        teacher = cfg.bc.teacher if mode in ("dagger", "sac") and cfg.bc.teacher else None
+        env_cfg = cfg.env_config(spec.get("max_steps"))
+        env = SwarmEnv(env_cfg, cfg.reward, teacher=teacher, map_surplus=cfg.map_surplus, policy=self.policy)
+        rng = np.random.default_rng(spec["seed"])
+        preps = env.reset(load_episode_map(spec), int(spec["n_robots"]), int(spec["seed"]))
+        samples, transitions = [], []
+        pending: list[dict | None] = [None] * env.n_robots  # each robot's transition awaiting its s'
+        beta = float(spec.get("beta", 0.0))
+        ret = np.zeros(env.n_robots)
+        agree = decisions = 0
+        while True:
+            inputs = [p.inputs if p is not None else None for p in preps]
+            live = [i for i, x in enumerate(inputs) if x is not None]
+            slots = [0] * env.n_robots
+            if live:
+                with torch.no_grad():
+                    logits = self.policy(collate([inputs[i] for i in live]))
+                if mode == "sac":
+                    picks = torch.distributions.Categorical(logits=logits).sample().tolist()
+                else:
+                    picks = logits.argmax(-1).tolist()
+                for i, a in zip(live, picks):
+                    slots[i] = int(a)
+            use_teacher = [bool(teacher) and mode == "dagger" and rng.random() < beta for _ in range(env.n_robots)]
+            for i in live:
+                if teacher:
+                    samples.append((inputs[i], env.labels[i]))
+                    agree += int(slots[i] == env.labels[i])
+                decisions += 1
+            res = env.step(slots, use_teacher)
+            ret += res.rewards
+            end = res.done or res.truncated
+            if not res.done:
+                preps = env.observe()  # also after truncation: s' to bootstrap from
+            if mode == "sac":
+                for i in live:
+                    if pending[i] is not None:  # s' of the previous transition is this step's s
+                        transitions.append(pending[i] | {"next": inputs[i]})
+                    pending[i] = {"obs": inputs[i], "action": slots[i], "reward": float(res.rewards[i]),
+                                  "done": bool(res.done), "label": env.labels[i] if teacher else -1}
+            if end:
+                break
+        if mode == "sac":
+            for i, p in enumerate(pending):
+                if p is not None:
+                    # done: no bootstrap; truncated: bootstrap from the last observation seen
+                    last = preps[i].inputs if preps[i] is not None and not p["done"] else p["obs"]
+                    transitions.append(p | {"next": last})
+        metrics = env.metrics()
+        metrics.update({"return": float(ret.mean()), "decisions": decisions, "n_robots": env.n_robots,
+                        "teacher_agreement": agree / decisions if teacher and decisions else None,
+                        "wall_s": time.perf_counter() - t0, "map": spec.get("path") or f"{spec['kind']}-{spec['map_seed']}"})
+        return {"spec": spec, "metrics": metrics, "samples": samples, "transitions": transitions}
