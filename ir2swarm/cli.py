@@ -45,12 +45,17 @@ def build_parser() -> argparse.ArgumentParser:
     from ir2swarm.eval import cli as eval_cli
 
     eval_cli.register(sub)
+
+    from ir2swarm.train import cli as train_cli
+
+    train_cli.add_parser(sub)
     return parser
 
 
 def main(argv: list[str] | None = None) -> int:
     from ir2swarm.config import ConfigError
     from ir2swarm.maps import MapError
+    from ir2swarm.policy import ModelError
 
     parser = build_parser()
     args = parser.parse_args(argv)
@@ -59,7 +64,7 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     try:
         return int(args.func(args) or 0)
-    except (ConfigError, MapError) as exc:
+    except (ConfigError, MapError, ModelError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:

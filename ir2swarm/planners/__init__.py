@@ -13,6 +13,7 @@ REGISTRY = {
     "nearest": "ir2swarm.planners.nearest:NearestFrontierPlanner",
     "pursuit": "ir2swarm.planners.pursuit:PursuitPlanner",
     "preplanned": "ir2swarm.planners.preplanned:PreplannedPlanner",
+    "ir2": "ir2swarm.planners.ir2:IR2Planner",
 }
 
 
