@@ -3,13 +3,21 @@
 Each node of the combined graph carries six features, in the order of FEATURES:
   x, y          position times coord_scale
   utility       visible frontier points times utility_scale
-  guidepost     1 if this robot has visited the node
-  position      -1 on the own robot's node, +1 on a node a teammate is believed at, else 0
+  guidepost     visits: log2(1 + n) for a node this robot made n decisions standing on, capped at
+                guidepost_cap (n = 1 gives 1, the paper's binary "visited", so a bare set of
+                ids reads as before; the log keeps a robot waiting at a rendezvous for 50 steps
+                from outweighing every other feature, and still tells a node passed once from a
+                node the robot keeps coming back to)
+  position      -1 on the own robot's node, +1 on the node at a teammate's believed cell (the
+                graph holds one there, see HierarchicalGraph; else the nearest node), else 0
   map_surplus   s_j: along the graph's shortest path from the robot to each teammate k whose map
                 deficit dM = own_explored - teammate_explored is at least dM_min,
                 s_j = d_j (dM' - s_min) / d_k + s_min  (dM' = dM * surplus_scale; d_j the distance
                 along the path, d_k its length), the maximum over overlapping paths, 0 elsewhere.
 Sources of the defaults: authors = marmotlab/IR2-Multi-Robot-RL-Exploration parameter.py.
+
+Which teammates to pass: the planner's view (`GraphPlanner.believed`), where a believed pose the
+robot's own sensing contradicts is already dropped (see `contradicted_teammates`).
 """
 
 from __future__ import annotations
@@ -20,6 +28,7 @@ from typing import Any, Iterable, Mapping
 import numpy as np
 
 from ir2swarm.graph.combined import CombinedGraph, walk
+from ir2swarm.graph.los import segments_clear
 
 FEATURES = ("x", "y", "utility", "guidepost", "position", "map_surplus")
 
@@ -32,6 +41,8 @@ class ObservationParams:
     """Authors: NODE_UTILITY_SCALING_FACTOR (their frontier points are pooled by 4, as ours by default)."""
     surplus_min_value: float = 0.1
     """s_min. Authors: MAP_DELTA_MIN_CONST."""
+    guidepost_cap: float = 3.0
+    """Largest guidepost value: log2(1 + 7), reached after 7 decisions on one node."""
     surplus_min_delta: float | None = None
     """dM_min in cells; None = 1 % of the map area H*W. Authors: MIN_MAP_DELTA_MAP_RATIO=0.01 times the map area."""
     surplus_scale: float | None = None
@@ -50,13 +61,14 @@ class Observation:
 
 
 def build_observation(graph: Any, robot_xy, teammates: Mapping[int, Any], own_explored_cells: int,
-                      visited: Iterable[int] | np.ndarray, params: ObservationParams | None = None,
+                      visited: Iterable[int] | np.ndarray | Mapping[int, int], params: ObservationParams | None = None,
                       map_surplus: bool = True) -> Observation:
     """Observation of one robot from its graph (a HierarchicalGraph or a CombinedGraph).
 
     teammates: id -> object with `.position` ((x, y) or None when unknown) and `.explored_cells`
-    (int or None). visited: node ids (y * W + x) this robot has visited. map_surplus=False is the
-    ablation: that feature is all zeros.
+    (int or None). visited: node ids (y * W + x) this robot has visited (each counts once), or a
+    mapping node id -> visit count (`GraphPlanner.visits`). map_surplus=False is the ablation:
+    that feature is all zeros.
     """
     p = params or ObservationParams()
     g: CombinedGraph = graph.combined if hasattr(graph, "combined") else graph
@@ -69,11 +81,10 @@ def build_observation(graph: Any, robot_xy, teammates: Mapping[int, Any], own_ex
     feats = np.zeros((n, len(FEATURES)), dtype=np.float32)
     feats[:, 0:2] = g.xy * (p.coord_scale if p.coord_scale is not None else 1.0 / max(g.shape))
     feats[:, 2] = g.utility * p.utility_scale
-    visited = np.fromiter(visited, dtype=np.int64) if not isinstance(visited, np.ndarray) else visited
-    feats[:, 3] = np.isin(g.ids, visited.astype(np.int64))
+    feats[:, 3] = guidepost(g.ids, visited, p.guidepost_cap)
     known = {k: t for k, t in teammates.items() if getattr(t, "position", None) is not None}
     for t in known.values():
-        feats[g.nearest(t.position), 4] = 1.0
+        feats[node_at(g, t.position), 4] = 1.0
     feats[current, 4] = -1.0
     if map_surplus:
         feats[:, 5] = surplus_utility(g, current, known, own_explored_cells, p, area)
@@ -88,6 +99,73 @@ def build_observation(graph: Any, robot_xy, teammates: Mapping[int, Any], own_ex
     return Observation(g.ids, g.xy, feats, adjacency, current, neighbor_indices, neighbor_indices >= 0)
 
 
+def guidepost(ids: np.ndarray, visited, cap: float) -> np.ndarray:
+    """log2(1 + visits) per node id, at most cap (see the module docstring)."""
+    if isinstance(visited, Mapping):
+        keys = np.fromiter(visited.keys(), dtype=np.int64, count=len(visited))
+        counts = np.fromiter(visited.values(), dtype=np.float64, count=len(visited))
+    else:
+        keys = np.unique(np.asarray(visited if isinstance(visited, np.ndarray) else list(visited), dtype=np.int64))
+        counts = np.ones(len(keys))
+    out = np.zeros(len(ids), dtype=np.float32)
+    if len(keys) == 0:
+        return out
+    order = np.argsort(keys)
+    keys, counts = keys[order], counts[order]
+    i = np.minimum(np.searchsorted(keys, ids), len(keys) - 1)
+    hit = keys[i] == ids
+    out[hit] = np.minimum(np.log2(1.0 + np.maximum(counts[i[hit]], 0.0)), cap)
+    return out
+
+
+def node_at(g: CombinedGraph, xy) -> int:
+    """The node on cell xy, else the nearest node."""
+    i = int(g.index_of(int(xy[1]) * g.width + int(xy[0])))
+    return i if i >= 0 else g.nearest(xy)
+
+
+def contradicted_teammates(free: np.ndarray, robot_xy, positions: Mapping[int, Any], connected: Iterable[int],
+                           sensor_range: float | None) -> tuple[set[int], set[int]]:
+    """Believed teammate poses the robot's own knowledge rules out, as (seen_empty, off_map):
+
+    - seen_empty: the believed cell lies within sensor_range of the robot and in line of sight
+      over known-free cells (the graph's LOS rule), so the robot is sensing it now, and the
+      teammate is not linked. A teammate in plain view would be seen (a lidar returns a robot)
+      and, under the paper's signal model, linked (the -70 dBm threshold reaches ~310 cells in
+      line of sight, far past the 80-cell lidar), so it is not there any more. This stays true
+      after the robot moves on: the caller forgets the pose until a newer record arrives.
+    - off_map: the believed cell is not free in the robot's belief. Every record names a cell its
+      sender stood on, and the sender's map arrives with it, so this is only a transient (a map
+      delta lagging the record, or a corrupt one); no graph node can stand there, so it is left
+      out for this decision only.
+    Linked teammates (`connected`) are never dropped: their poses are exact. free: bool [H, W],
+    the belief's known-free cells; sensor_range None (unknown) skips the first rule. Pure: no
+    state; positions id -> (x, y) or None.
+    """
+    linked = set(connected)
+    h, w = free.shape
+    seen, off = set(), set()
+    ks, cells = [], []
+    for k, xy in positions.items():
+        if xy is None or k in linked:
+            continue
+        x, y = int(xy[0]), int(xy[1])
+        if not (0 <= x < w and 0 <= y < h) or not free[y, x]:
+            off.add(k)
+        else:
+            ks.append(k)
+            cells.append((x, y))
+    if sensor_range is not None and ks:
+        b = np.asarray(cells, dtype=np.int64)
+        a = np.repeat(np.asarray(robot_xy, dtype=np.int64)[None, :2], len(b), axis=0)
+        near = np.hypot(*(b - a).T) <= sensor_range
+        clear = np.zeros(len(b), dtype=bool)
+        if near.any():
+            clear[near] = segments_clear(free, a[near], b[near])
+        seen = {k for k, c in zip(ks, clear.tolist()) if c}
+    return seen, off
+
+
 def surplus_utility(g: CombinedGraph, current: int, teammates: Mapping[int, Any], own_explored_cells: int,
                     p: ObservationParams, area: float) -> np.ndarray:
     """Map-surplus utility s per node (the paper's equation; see the module docstring)."""
@@ -99,7 +177,7 @@ def surplus_utility(g: CombinedGraph, current: int, teammates: Mapping[int, Any]
     for t in teammates.values():
         explored = getattr(t, "explored_cells", None)
         if explored is not None and own_explored_cells - explored >= min_delta:
-            owed.append((g.nearest(t.position), (own_explored_cells - explored) * scale))
+            owed.append((node_at(g, t.position), (own_explored_cells - explored) * scale))
     if not owed:
         return s
     dist, pred = g.dijkstra(current)

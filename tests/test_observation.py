@@ -13,6 +13,7 @@ S_MIN = 0.1
 OBS = ObservationParams(coord_scale=1 / 200, surplus_min_delta=100, surplus_scale=0.01, surplus_min_value=S_MIN)
 SURPLUS = FEATURES.index("map_surplus")
 POSITION = FEATURES.index("position")
+GUIDEPOST = FEATURES.index("guidepost")
 
 
 @dataclass
@@ -92,15 +93,51 @@ def test_ablation_switch_zeroes_only_the_surplus_feature():
 
 def test_position_indicator_guidepost_and_coordinates():
     visited = [10 * 201 + 10, 10 * 201 + 50]  # node ids are y * W + x
-    g, obs = observe({1: Mate((130, 11), 990), 2: Mate((70, 9), 990)}, robot=(30, 10), visited=visited)
+    g, obs = observe({1: Mate((130, 10), 990), 2: Mate((70, 10), 990)}, robot=(30, 10), visited=visited)
     x = obs.node_xy[:, 0]
     assert obs.node_xy[obs.current_index].tolist() == [30, 10]
     pos = obs.features[:, POSITION]
     assert pos[x == 30] == -1 and pos[x == 130] == 1 and pos[x == 70] == 1
     assert np.count_nonzero(pos) == 3
-    guide = obs.features[:, FEATURES.index("guidepost")]
+    guide = obs.features[:, GUIDEPOST]
     assert guide[np.isin(x, [10, 50])].all() and guide.sum() == 2
     assert np.allclose(obs.features[:, 0], x / 200) and np.allclose(obs.features[:, 1], 10 / 200)
+
+
+def test_teammates_off_the_lattice_get_their_own_nodes():
+    # two teammates between lattice nodes (x = 130 is one): the nearest node would be shared
+    g, obs = observe({1: Mate((127, 11), 990), 2: Mate((133, 9), 990)}, robot=(30, 10))
+    xy = [tuple(v) for v in obs.node_xy.tolist()]
+    assert (127, 11) in xy and (133, 9) in xy and (130, 10) in xy
+    pos = obs.features[:, POSITION]
+    assert pos[xy.index((127, 11))] == 1 and pos[xy.index((133, 9))] == 1 and pos[xy.index((130, 10))] == 0
+    assert np.count_nonzero(pos == 1) == 2
+    # the teammate nodes are joined to the graph, so the map surplus path reaches them
+    for cell in ((127, 11), (133, 9)):
+        assert obs.adjacency[xy.index(cell)].sum() > 1
+    _, far = observe({1: Mate((127, 11), 500)}, robot=(30, 10))
+    at = [tuple(v) for v in far.node_xy.tolist()].index((127, 11))
+    assert far.features[at, SURPLUS] == pytest.approx(5.0)  # the path ends on the teammate's node
+
+
+def test_a_teammate_on_an_unknown_cell_gets_no_node():
+    g, grid, frontier = corridor()
+    grid[2, 50] = UNKNOWN
+    g.update(grid, frontier, (10, 10), {1: (50, 2)})
+    assert g.node_id((50, 2)) not in g.combined.ids.tolist()
+
+
+def test_guidepost_is_log2_of_the_visit_count_capped():
+    ids = {x: 10 * 201 + x for x in (10, 30, 50, 70, 90)}
+    counts = {ids[10]: 1, ids[30]: 3, ids[50]: 7, ids[70]: 500}
+    _, obs = observe({}, visited=counts)
+    guide = dict(zip(obs.node_xy[:, 0].tolist(), obs.features[:, GUIDEPOST].tolist()))
+    assert guide[10] == 1 and guide[30] == pytest.approx(2) and guide[50] == pytest.approx(3)
+    assert guide[70] == pytest.approx(OBS.guidepost_cap) and guide[90] == 0
+    # a set or array of ids reads as one visit each (the paper's binary flag)
+    for plain in ([ids[10], ids[30], ids[30]], np.array([ids[10], ids[30]]), {ids[10], ids[30]}):
+        _, obs = observe({}, visited=plain)
+        assert sorted(obs.features[:, GUIDEPOST].tolist())[-2:] == [1.0, 1.0] and obs.features[:, GUIDEPOST].sum() == 2
 
 
 def test_teammate_on_the_own_node_stays_minus_one():
@@ -134,3 +171,50 @@ def test_default_scales_follow_the_map():
     obs = build_observation(g, (10, 10), {}, 0, ())
     assert np.allclose(obs.features[:, 0], obs.node_xy[:, 0] / 201)
     assert obs.features.dtype == np.float32
+
+
+def test_contradicted_teammates_rule():
+    from ir2swarm.observation import contradicted_teammates
+
+    free = np.zeros((40, 300), bool)
+    free[5:16, 1:299] = True  # the robot's corridor
+    free[25:36, 1:299] = True  # a parallel one behind a wall (rows 16..24)
+    mates = {1: (50, 10),  # in range and in sight: seen empty
+             2: (120, 10),  # in sight but 110 cells away, past the 80-cell range
+             3: (60, 30),  # 54 cells away but behind the wall
+             4: (50, 20),  # inside the wall: not a free cell of the belief
+             5: (40, 10),  # in sight, but linked: its pose is exact
+             6: None}
+    seen, off = contradicted_teammates(free, (10, 10), mates, connected=[5], sensor_range=80)
+    assert seen == {1} and off == {4}
+    seen, off = contradicted_teammates(free, (10, 10), mates, connected=[5], sensor_range=None)
+    assert seen == set() and off == {4}
+
+
+def test_planner_forgets_a_pose_seen_empty_until_a_newer_record():
+    from ir2swarm.belief import Belief
+    from ir2swarm.planners import make_planner
+    from ir2swarm.planners.base import RobotView
+    from ir2swarm.sim import TeammateRecord
+
+    b = Belief((30, 400))
+    rows, cols = np.mgrid[10:17, 1:399]
+    b.observe(rows.ravel(), cols.ravel(), np.zeros(rows.size, bool))
+    p = make_planner("nearest", 0, 2, b.shape)
+    p.graph_uses_believed = True
+    old = TeammateRecord(np.array([60, 13]), 0, 100)
+    mate_id = p.graph.node_id((60, 13))
+
+    def decide(step, pos, rec, sensor_range=80.0, connected=()):
+        p.decide(RobotView(0, 2, step, np.array(pos), b, {1: rec}, list(connected), 0.0, sensor_range))
+        return p.believed[1].position
+
+    assert decide(1, (10, 13), old, sensor_range=None) is not None  # range unknown: kept
+    assert mate_id in p.graph.combined.ids.tolist()
+    assert decide(2, (10, 13), old) is None  # 50 cells off in plain sight, and not linked
+    assert mate_id not in p.graph.combined.ids.tolist() and p.believed[1].explored_cells == 100
+    assert decide(3, (250, 13), old) is None  # out of view now: still known to be wrong
+    newer = TeammateRecord(np.array([60, 13]), 3, 120)
+    assert decide(4, (250, 13), newer) is not None  # news after the sighting: believed again
+    assert decide(5, (30, 13), newer, connected=[1]) is not None  # linked: exact, never dropped
+    assert p.visits[p.graph.node_id((10, 13))] == 2 and p.visits[p.graph.node_id((250, 13))] == 2

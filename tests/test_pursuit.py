@@ -134,7 +134,8 @@ def test_pursuit_is_chosen_exactly_when_the_exchange_is_worth_the_detour():
     # the same value for a teammate ahead, on the way to our goal (little detour): pursued
     ahead = record((70, 10), 20, 0, route=[[70, 10]] * 20, planned=20, mode=EXPLORE, speed=10.0)
     p, _ = decide_in_corridor(ahead, value_give=below)
-    assert p.last_plan["cands"][0]["detour"] < 0.5 * detour and p.mode == PURSUE and p.goal[0] > 40
+    # (the goal is near x=52, so going on to the teammate's own cell at x=70 and back is 36 cells)
+    assert p.last_plan["cands"][0]["detour"] < 0.6 * detour and p.mode == PURSUE and p.goal[0] > 40
     # heard of too recently (min_age): no pursuit whatever the value
     fresh = record((8, 10), 29, 0, route=[[8, 10]] * 20, planned=29, mode=EXPLORE, speed=10.0)
     p, _ = decide_in_corridor(fresh, value_give=1.0)

@@ -20,7 +20,7 @@ def views(sim: Simulator, info: StepInfo) -> list[RobotView]:
     comp_of = {m: comp for comp in info.components for m in comp}
     return [
         RobotView(r.id, len(sim.robots), sim.step_count, r.position.copy(), r.belief, r.teammates,
-                  [m for m in comp_of[r.id] if m != r.id], r.distance)
+                  [m for m in comp_of[r.id] if m != r.id], r.distance, float(sim.cfg.sensor_range))
         for r in sim.robots
     ]
 

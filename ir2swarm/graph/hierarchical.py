@@ -322,7 +322,7 @@ class HierarchicalGraph:
         if self._dense_cache is None or self._dense_cache[0] != key:
             self._dense_cache = (key, lat.dense_edges(in_graph, local, self._free))
         dense = self._dense_cache[1]
-        extra = g_ids[~on]
+        extra = np.union1d(g_ids[~on], self._teammate_nodes(lat.ids[in_graph], g_ids))
         ids = np.concatenate([lat.ids[in_graph], extra])
         utility = self._utility.values(self._free, in_graph, extra)
         edges = [dense, g_edges, extra_edges(self._free, extra, ids, p.k_neighbors - 1, lat.stencil_reach)]
@@ -335,6 +335,19 @@ class HierarchicalGraph:
                                 p.k_neighbors, p.centre_radius, p.min_centre_utility, prev.centres if same else None)
         self._last_composed = g
         return g
+
+    def _teammate_nodes(self, lattice_ids: np.ndarray, global_ids: np.ndarray) -> np.ndarray:
+        """Node ids for the believed teammate cells that are known free and not yet a node, so the
+        position indicator marks the teammate's own cell (not the nearest node, which may be far
+        off or shared by two teammates). Not global nodes: a belief about a teammate is no proof
+        of a path, and it moves on; these join through the same visible-kNN edges as other
+        off-lattice nodes."""
+        if not self.teammates:
+            return np.zeros(0, np.int64)
+        xy = np.array(list(self.teammates.values()), dtype=np.int64).reshape(-1, 2)
+        xy = xy[self._free[xy[:, 1], xy[:, 0]]]
+        ids = np.unique(xy[:, 1] * self.width + xy[:, 0])
+        return ids[~np.isin(ids, lattice_ids) & ~np.isin(ids, global_ids)]
 
     # -- queries for planners -----------------------------------------------------------------------
     def node_xy(self) -> np.ndarray:

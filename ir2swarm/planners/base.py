@@ -30,6 +30,7 @@ class RobotView:
     teammates: dict  # id -> ir2swarm.sim.TeammateRecord (position, step, explored_cells, intent)
     connected: list[int]  # teammates in this robot's connected component now (multi-hop)
     distance: float = 0.0  # path length travelled so far (cells)
+    sensor_range: float | None = None  # the robot's own lidar range (cells); None = unknown
 
     def teammate_age(self, k: int) -> int:
         rec = self.teammates.get(k)

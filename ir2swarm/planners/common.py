@@ -5,6 +5,8 @@ space: the next waypoint is a neighbour of the current node).
 
 from __future__ import annotations
 
+import dataclasses
+from collections import Counter
 from typing import Any
 
 import numpy as np
@@ -14,6 +16,7 @@ from scipy.sparse.csgraph import dijkstra
 from ir2swarm.belief import FREE
 from ir2swarm.graph import CombinedGraph, GraphParams, HierarchicalGraph, segments_clear
 from ir2swarm.graph.combined import walk as path_nodes  # node indices source -> goal ([] if unreachable)
+from ir2swarm.observation import contradicted_teammates
 from ir2swarm.planners.base import Planner, RobotView, check_params
 
 SQRT2 = float(np.sqrt(2.0))
@@ -37,12 +40,21 @@ MOTION_DEFAULTS = {
 
 
 class GraphPlanner(Planner):
+    # Whether the graph's teammate nodes and local boxes follow `believed` (poses the robot's own
+    # sensing contradicts dropped) or every record as heard; the observation reads `believed`
+    # either way. Off for the baselines, as they were tuned (see README for the measurement).
+    graph_uses_believed = False
+
     def __init__(self, robot_id, n_robots, map_shape, params=None, rng=None, graph=None):
         super().__init__(robot_id, n_robots, map_shape, params, rng, graph)
         self.graph = HierarchicalGraph(map_shape, GraphParams.for_map(map_shape, **self.graph_overrides))
         self._belief_version = 0
         self._sent: dict[int, int] = {}  # peer -> our global-graph version it has
-        self.visited: set[int] = set()  # node ids this robot stood on (the guidepost feature)
+        self.visits: Counter[int] = Counter()  # node id -> decisions made standing on it (the guidepost)
+        # id -> teammate record as this robot believes it: position None where its own sensing
+        # ruled the pose out (see believe()); pass this, not view.teammates, to build_observation
+        self.believed: dict[int, Any] = {}
+        self._dismissed: dict[int, int] = {}  # teammate -> step of the record seen contradicted
         self.route: list[tuple[int, int]] = []  # committed waypoints, current position first
         # (each planner checks all its knobs; these are checked here too, before first use)
         motion = check_params(self.name, {k: v for k, v in self.params.items() if k in MOTION_DEFAULTS}, MOTION_DEFAULTS)
@@ -57,10 +69,33 @@ class GraphPlanner(Planner):
         changed = b.delta_since(self._belief_version).indices if self._belief_version else None
         self._belief_version = b.version
         self._frontier = b.frontier
-        believed = {k: rec.position for k, rec in view.teammates.items()}
-        self.graph.update(b.grid, b.frontier, view.position, believed, changed_cells=changed)
-        self.visited.add(self.graph.node_id(view.position))
+        self.believed = self.believe(view)
+        mates = self.believed if self.graph_uses_believed else view.teammates
+        self.graph.update(b.grid, b.frontier, view.position, {k: r.position for k, r in mates.items()},
+                          changed_cells=changed)
+        self.visits[self.graph.node_id(view.position)] += 1
         return self.graph.combined
+
+    def believe(self, view: RobotView) -> dict[int, Any]:
+        """view.teammates with the position set to None where `contradicted_teammates` rules it out.
+        A pose seen empty stays dropped until a newer record of that teammate arrives."""
+        positions = {k: rec.position for k, rec in view.teammates.items() if k not in view.connected}
+        if not any(xy is not None for xy in positions.values()):
+            return dict(view.teammates)
+        seen, off = contradicted_teammates(view.belief.grid == FREE, view.position, positions, view.connected,
+                                           view.sensor_range)
+        for k in seen:
+            self._dismissed[k] = view.teammates[k].step
+        out = {}
+        for k, rec in view.teammates.items():
+            drop = rec.position is not None and (k in off or self._dismissed.get(k) == rec.step)
+            out[k] = dataclasses.replace(rec, position=None) if drop else rec
+        return out
+
+    @property
+    def visited(self) -> set[int]:
+        """Node ids this robot stood on when deciding."""
+        return set(self.visits)
 
     def share(self, peer: int) -> Any:
         since = self._sent.get(peer)
@@ -96,7 +131,7 @@ class GraphPlanner(Planner):
         return int(path[-1][0]), int(path[-1][1])
 
     def visited_ids(self) -> np.ndarray:
-        return np.fromiter(self.visited, dtype=np.int64, count=len(self.visited))
+        return np.fromiter(self.visits.keys(), dtype=np.int64, count=len(self.visits))
 
     # -- moving ------------------------------------------------------------------------------------
     def step_toward(self, g: CombinedGraph, pred: np.ndarray, source: int, goal: int, position) -> tuple[int, int] | None:
