@@ -46,6 +46,10 @@ def build_parser() -> argparse.ArgumentParser:
 
     eval_cli.register(sub)
 
+    from ir2swarm.runtime import launch
+
+    launch.register(sub)
+
     from ir2swarm.train import cli as train_cli
 
     train_cli.add_parser(sub)
