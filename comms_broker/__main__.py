@@ -1,0 +1,5 @@
+import sys
+
+from comms_broker.broker import main
+
+sys.exit(main())

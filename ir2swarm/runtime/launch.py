@@ -1,0 +1,246 @@
+"""`ir2swarm launch`: a router, the world server, the comms broker and N robot agents, each its
+own OS process (multiprocessing `spawn`: a fresh interpreter that opens its own Zenoh session).
+
+The router is a Python Zenoh session in router mode on a free loopback port, unless `--connect`
+names an external one. RUN_DIR gets `processes.json` (as soon as every process is up),
+each process's log, report and recording, `summary.json` and the merged `recording.rrd`.
+Stops cleanly when the world finishes, on Ctrl-C and when any process dies: every child is
+reaped (terminate, then kill after `runtime.grace` seconds).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import multiprocessing as mp
+import re
+import sys
+import time
+from pathlib import Path
+
+import zenoh
+
+from ir2swarm import wire
+from ir2swarm.config import ConfigError, load_config
+from ir2swarm.maps import KINDS
+from ir2swarm.runtime.defaults import DEFAULT_PLANNER
+from ir2swarm.runtime.session import Inbox, alive, free_loopback_endpoint, open_router, session_config
+from ir2swarm.runtime.summary import build_summary
+
+MODULES = {"world": "world_server.server", "broker": "comms_broker.broker", "robot": "robot_agent.agent"}
+
+
+def register(subparsers) -> None:
+    p = subparsers.add_parser("launch", help="run a swarm as separate processes over Zenoh (router, world, broker, robots)")
+    p.add_argument("--robots", type=int, help="team size (default: sim.n_robots)")
+    src = p.add_mutually_exclusive_group()
+    src.add_argument("--map", metavar="FILE", help="map file (PNG, ROS YAML, .npy)")
+    src.add_argument("--kind", choices=KINDS, help="generate a map of this kind (default: hybrid)")
+    p.add_argument("--planner", default=DEFAULT_PLANNER, help=f"planner of every robot (default: {DEFAULT_PLANNER})")
+    p.add_argument("--comms", choices=["signal", "proximity"])
+    p.add_argument("--max-steps", type=int)
+    p.add_argument("--seed", type=int, default=0, help="as eval --seed: the run is eval's episode 0")
+    p.add_argument("--config", metavar="YAML")
+    p.add_argument("--connect", metavar="ENDPOINT", help="use this Zenoh router instead of starting one")
+    p.add_argument("--out", metavar="RUN_DIR", help="default: runs/<timestamp>")
+    p.add_argument("--realtime", type=float, metavar="HZ", help="free-run at HZ ticks/s instead of lockstep")
+    p.add_argument("--view", action="store_true", help="also stream live to a Rerun viewer")
+    p.add_argument("--no-progress", action="store_true")
+    p.set_defaults(func=launch_command)
+
+
+def launch_command(args: argparse.Namespace) -> int:
+    from ir2swarm.planners import REGISTRY
+
+    if args.planner not in REGISTRY:
+        raise ConfigError(f"--planner: unknown planner {args.planner!r} (available: {', '.join(sorted(REGISTRY))})")
+    if args.robots is not None and args.robots < 1:
+        raise ConfigError(f"--robots: need at least one robot, got {args.robots}")
+    overrides = {"sim": {k: v for k, v in (("n_robots", args.robots), ("max_steps", args.max_steps)) if v is not None}}
+    cfg = load_config(args.config, {k: v for k, v in overrides.items() if v})
+    if args.map and not Path(args.map).exists():
+        raise ConfigError(f"--map: no such file {args.map}")
+    stamp = time.strftime("%Y%m%d-%H%M%S")
+    run_dir = Path(args.out or f"runs/{stamp}")
+    run_dir.mkdir(parents=True, exist_ok=True)
+    run_id = re.sub(r"[^A-Za-z0-9_.-]", "_", f"{run_dir.name}-{stamp}")[:64]
+    return Launch(args, cfg, run_dir, run_id).run()
+
+
+class Launch:
+    def __init__(self, args, cfg, run_dir: Path, run_id: str):
+        self.args, self.cfg, self.run_dir, self.run_id = args, cfg, run_dir, run_id
+        self.n = cfg.sim.n_robots
+        self.keys = wire.Keys(run_id)
+        self.children: dict[tuple[str, int], mp.Process] = {}
+        self._gone: dict[tuple[str, int], float] = {}
+
+    def argv(self, role: str, ident: int, endpoint: str) -> list[str]:
+        a = self.args
+        common = ["--connect", endpoint, "--run", self.run_id, "--seed", str(a.seed), "--out", str(self.run_dir)]
+        if a.config:
+            common += ["--config", a.config]
+        if role == "world":
+            extra = ["--map", a.map] if a.map else ["--kind", a.kind or "hybrid"]
+            extra += ["--robots", str(self.n)]
+            if a.max_steps is not None:
+                extra += ["--max-steps", str(a.max_steps)]
+            if a.comms:
+                extra += ["--comms", a.comms]
+            if a.realtime is not None:
+                extra += ["--realtime", str(a.realtime)]
+            if a.view:
+                extra += ["--live"]
+        elif role == "broker":
+            extra = ["--realtime"] if a.realtime is not None else []
+        else:
+            extra = ["--id", str(ident), "--planner", a.planner] + (["--live"] if a.view else [])
+        return common + extra
+
+    def run(self) -> int:
+        a, rt = self.args, self.cfg.runtime
+        router = None
+        endpoint = a.connect
+        if not endpoint:
+            endpoint = free_loopback_endpoint()
+            router = open_router(endpoint)
+            session = router  # the router session also serves launch's own subscriptions
+        else:
+            session = zenoh.open(session_config("client", connect=endpoint))
+        code, reason = 1, "failed"
+        t_start = time.monotonic()
+        try:
+            inbox = Inbox(session, [self.keys.progress])
+            self.start_children(endpoint)
+            ok = self.wait_up(session, rt.startup_timeout)
+            if ok:
+                self.write_processes()
+                reason = self.follow(inbox)
+            else:
+                reason = "startup failed"
+            code = 0 if reason == "finished" else 1
+        except KeyboardInterrupt:
+            reason, code = "interrupted", 130
+        finally:
+            self.stop_children(rt.grace)
+            wall = time.monotonic() - t_start
+            try:
+                session.close()
+            except Exception:
+                pass
+        summary = build_summary(self.run_dir, self.run_id, self.children_info(), reason, wall)
+        (self.run_dir / "summary.json").write_text(json.dumps(summary, indent=1))
+        self.merge_recordings()
+        failed = [f"{r}-{i}: exit {p.exitcode}" for (r, i), p in self.children.items() if p.exitcode not in (0, None)]
+        print(f"{reason}: success={summary['success']} steps={summary['steps']} in {wall:.1f} s; "
+              f"{self.run_dir / 'summary.json'}" + (f"; failed: {', '.join(failed)}" if failed else ""),
+              file=sys.stderr)
+        if code == 0 and failed:
+            code = 1
+        return code
+
+    def start_children(self, endpoint: str) -> None:
+        from ir2swarm.runtime.process import child_entry
+        import os
+
+        ctx = mp.get_context("spawn")
+        roles = [("broker", 0)] + [("robot", k) for k in range(self.n)] + [("world", 0)]
+        for role, ident in roles:
+            name = role if role != "robot" else f"robot-{ident}"
+            log_path = str(self.run_dir / f"{name}.log")
+            p = ctx.Process(target=child_entry, name=name, daemon=True,
+                            args=(MODULES[role], self.argv(role, ident, endpoint), log_path, os.getpid()))
+            p.start()
+            self.children[(role, ident)] = p
+
+    def dead_child(self) -> str | None:
+        """A child that failed, or that left while the world still runs (the world's stop makes
+        the others exit a moment before the world itself: that gets `runtime.grace` seconds)."""
+        now = time.monotonic()
+        for (role, ident), p in self.children.items():
+            if p.exitcode is None:
+                continue
+            if p.exitcode != 0:
+                return f"{role}-{ident} exited with {p.exitcode}"
+            if role != "world" and self.children[("world", 0)].exitcode is None:
+                first = self._gone.setdefault((role, ident), now)
+                if now - first > self.cfg.runtime.grace:
+                    return f"{role}-{ident} exited while the world was running"
+        return None
+
+    def wait_up(self, session, timeout: float) -> bool:
+        wanted = {(r, str(i)) for r, i in self.children}
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            if (dead := self.dead_child()) is not None:
+                print(f"error: {dead} during startup (see its log in {self.run_dir})", file=sys.stderr)
+                return False
+            if wanted <= alive(session, self.keys, timeout=0.5):
+                return True
+            time.sleep(0.1)
+        print(f"error: processes not up after {timeout:.0f} s", file=sys.stderr)
+        return False
+
+    def write_processes(self) -> None:
+        procs = [{"role": r, "id": i, "pid": p.pid} for (r, i), p in self.children.items()]
+        (self.run_dir / "processes.json").write_text(json.dumps({"run": self.run_id, "processes": procs}, indent=1))
+
+    def follow(self, inbox: Inbox) -> str:
+        """Progress bar until the world finishes; 'finished' or why the run stopped early."""
+        world = self.children[("world", 0)]
+        bar = None
+        if not self.args.no_progress:
+            from tqdm import tqdm
+
+            bar = tqdm(total=self.cfg.sim.max_steps if self.args.max_steps is None else self.args.max_steps,
+                       desc="tick", unit="tick", file=sys.stderr, dynamic_ncols=True)
+        last = 0
+        try:
+            while True:
+                for _key, msg in inbox.poll(0.1):
+                    if msg.kind == "progress" and bar is not None:
+                        bar.update(max(0, msg.tick - last))
+                        last = max(last, msg.tick)
+                        b = msg.body
+                        bar.set_postfix(explored=f"{b['explored']:.1f}%", links=b["links"], refresh=False)
+                if (dead := self.dead_child()) is not None:
+                    print(f"\nerror: {dead}; stopping the run", file=sys.stderr)
+                    return "process died"
+                if world.exitcode == 0:
+                    return "finished"
+        finally:
+            if bar is not None:
+                bar.close()
+
+    def stop_children(self, grace: float) -> None:
+        """Let children exit on their own (the world's stop), then terminate, then kill; reap all."""
+        deadline = time.monotonic() + grace
+        for p in self.children.values():
+            p.join(max(0.0, deadline - time.monotonic()))
+        for p in self.children.values():
+            if p.is_alive():
+                p.terminate()
+        deadline = time.monotonic() + grace
+        for p in self.children.values():
+            p.join(max(0.0, deadline - time.monotonic()))
+        for p in self.children.values():
+            if p.is_alive():
+                p.kill()
+                p.join(2.0)
+
+    def children_info(self) -> dict:
+        return {f"{r}-{i}" if r == "robot" else r: {"pid": p.pid, "exitcode": p.exitcode}
+                for (r, i), p in self.children.items()}
+
+    def merge_recordings(self) -> None:
+        files = sorted(str(f) for f in self.run_dir.glob("*.rrd") if f.name != "recording.rrd")
+        if not files:
+            return
+        try:
+            from ir2swarm.recording import merge_recordings
+        except ImportError:
+            return
+        try:
+            merge_recordings(files, str(self.run_dir / "recording.rrd"))
+        except Exception as exc:  # the run's results stand without the recording
+            print(f"warning: could not merge recordings: {exc}", file=sys.stderr)

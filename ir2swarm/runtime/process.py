@@ -1,0 +1,128 @@
+"""Plumbing every runtime process shares: common flags, stop signals, logs, reports, recorder.
+
+A process stops cleanly (its loop returns, its session closes) on SIGTERM, SIGINT, a `stop` from
+the world, or when the process that started it is gone (no orphans even after a SIGKILL of launch).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import signal
+import sys
+import threading
+import time
+from pathlib import Path
+from typing import Any, Callable
+
+from ir2swarm.config import Config, ConfigError, load_config
+from ir2swarm.wire import check_run_id
+
+_stop = threading.Event()
+
+
+def stop_requested() -> bool:
+    return _stop.is_set()
+
+
+def request_stop(*_args) -> None:
+    _stop.set()
+
+
+def install_stop_handlers(parent_pid: int | None = None) -> None:
+    """SIGTERM / SIGINT set the stop flag (the loop exits and closes its session); with
+    `parent_pid`, so does the parent's death, and a process that then hangs is ended hard."""
+    signal.signal(signal.SIGTERM, request_stop)
+    signal.signal(signal.SIGINT, request_stop)
+    if parent_pid:
+        def watch() -> None:
+            while not _stop.wait(0.5):
+                if os.getppid() != parent_pid:
+                    _stop.set()
+            time.sleep(10.0)  # a clean exit takes well under this; then nothing may linger
+            os._exit(1)
+
+        threading.Thread(target=watch, name="parent-watch", daemon=True).start()
+
+
+def add_common_args(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--connect", metavar="ENDPOINT", required=True, help="Zenoh router, e.g. tcp/127.0.0.1:7447")
+    parser.add_argument("--run", metavar="ID", required=True, help="run id (the key space prefix ir2/<run>/...)")
+    parser.add_argument("--config", metavar="YAML", help="preset; the same file for every process of a run")
+    parser.add_argument("--seed", type=int, default=0, help="run seed (= eval --seed; episode 0's seed is used)")
+    parser.add_argument("--out", metavar="RUN_DIR", help="write this process's report (and recording) here")
+
+
+def load_run_config(args: argparse.Namespace, overrides: dict | None = None) -> Config:
+    try:
+        check_run_id(args.run)
+    except ValueError as exc:
+        raise ConfigError(f"--run: {exc}") from None
+    return load_config(args.config, overrides)
+
+
+def run_cli(main: Callable[[argparse.Namespace], int], parser: argparse.ArgumentParser, argv: list[str] | None,
+            parent_pid: int | None = None) -> int:
+    """Parse, install the stop handlers, run `main`; bad input exits 2 with one line."""
+    from ir2swarm.maps import MapError
+
+    args = parser.parse_args(argv)
+    install_stop_handlers(parent_pid)
+    try:
+        return int(main(args) or 0)
+    except (ConfigError, MapError) as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+
+
+def log(role: str, msg: str) -> None:
+    print(f"{time.strftime('%H:%M:%S')} {role}: {msg}", file=sys.stderr, flush=True)
+
+
+def write_report(out: str | None, name: str, report: dict) -> None:
+    if out:
+        path = Path(out) / f"{name}.json"
+        path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = path.with_suffix(".tmp")
+        tmp.write_text(json.dumps(report, indent=1))
+        tmp.replace(path)
+
+
+class _NoRecorder:
+    """Stands in for `ir2swarm.recording.Recorder` where Rerun logging is unavailable or off."""
+
+    def __getattr__(self, name: str) -> Callable[..., None]:
+        return lambda *a, **k: None
+
+
+def make_recorder(run: str, role: str, out: str | None, live: bool = False) -> Any:
+    """This process's recorder, writing RUN_DIR/<role>.rrd; a no-op without --out or recording.py."""
+    if not out:
+        return _NoRecorder()
+    try:
+        from ir2swarm.recording import Recorder
+    except ImportError:
+        return _NoRecorder()
+    try:
+        return Recorder(run, role, str(Path(out) / f"{role}.rrd"), live=live)
+    except Exception as exc:  # a viewer that is not there must not stop the run
+        log(role, f"recording off: {exc}")
+        return _NoRecorder()
+
+
+def child_entry(module: str, argv: list[str], log_path: str, parent_pid: int) -> None:
+    """Target of a `spawn`ed child: log to `log_path`, run `module.main(argv)`, exit with its code.
+    The child opens its own Zenoh session (nothing of the parent's survives into it)."""
+    import importlib
+
+    fd = os.open(log_path, os.O_WRONLY | os.O_CREAT | os.O_APPEND, 0o644)
+    os.dup2(fd, 1)
+    os.dup2(fd, 2)
+    os.close(fd)
+    sys.stdout = os.fdopen(1, "w", buffering=1, closefd=False)
+    sys.stderr = os.fdopen(2, "w", buffering=1, closefd=False)
+    code = importlib.import_module(module).main(argv, parent_pid=parent_pid)
+    sys.stdout.flush()
+    sys.stderr.flush()
+    sys.exit(code)

@@ -1,0 +1,127 @@
+"""Zenoh sessions the way every runtime process opens them, and a polled inbox.
+
+Clients connect to one router with multicast scouting off, so every message passes the router and
+nothing else on the network joins in. Subscribers receive into FIFO handler channels (no work in
+Zenoh's callback threads); a process's own loop drains them through `Inbox.poll`.
+"""
+
+from __future__ import annotations
+
+import json
+import socket
+import time
+from contextlib import contextmanager
+from typing import Iterator
+
+import zenoh
+
+from ir2swarm import wire
+
+CHANNEL_CAPACITY = 4096  # messages per subscriber queue; a full queue back-pressures only that reader
+
+
+def session_config(mode: str = "client", connect: str | None = None, listen: str | None = None) -> zenoh.Config:
+    if mode not in ("client", "peer", "router"):
+        raise ValueError(f"zenoh mode {mode!r}")
+    conf = zenoh.Config()
+    conf.insert_json5("mode", json.dumps(mode))
+    conf.insert_json5("scouting/multicast/enabled", "false")
+    conf.insert_json5("scouting/gossip/enabled", "false")
+    if connect:
+        conf.insert_json5("connect/endpoints", json.dumps([connect]))
+    if listen:
+        conf.insert_json5("listen/endpoints", json.dumps([listen]))
+    return conf
+
+
+def free_loopback_endpoint() -> str:
+    """A TCP endpoint on a port that was free a moment ago (the router binds it right after)."""
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return f"tcp/127.0.0.1:{s.getsockname()[1]}"
+
+
+def open_router(endpoint: str) -> zenoh.Session:
+    return zenoh.open(session_config("router", listen=endpoint))
+
+
+@contextmanager
+def client_session(connect: str) -> Iterator[zenoh.Session]:
+    """A client session to the router at `connect`, closed on every exit path."""
+    session = zenoh.open(session_config("client", connect=connect))
+    try:
+        yield session
+    finally:
+        session.close()
+
+
+def publisher(session: zenoh.Session, key: str):
+    # DROP: a slow or vanished reader never stalls the sender (BLOCK would, then cut the link)
+    return session.declare_publisher(key, congestion_control=zenoh.CongestionControl.DROP)
+
+
+class Inbox:
+    """Subscribers whose samples the owner's loop pulls: decoded, checked, deduplicated.
+
+    A sample that fails to decode is counted in `rejected` and dropped; it never raises."""
+
+    def __init__(self, session: zenoh.Session, keys: list[str], log=None):
+        self._subs = [session.declare_subscriber(k, zenoh.handlers.FifoChannel(CHANNEL_CAPACITY)) for k in keys]
+        self._dedupe = wire.Deduper()
+        self.rejected = 0
+        self.duplicates = 0
+        self._log = log
+
+    def drain(self) -> list[tuple[str, wire.Message]]:
+        out = []
+        for sub in self._subs:
+            while (sample := sub.try_recv()) is not None:
+                msg = self._decode(sample)
+                if msg is not None:
+                    out.append((str(sample.key_expr), msg))
+        return out
+
+    def poll(self, timeout: float) -> list[tuple[str, wire.Message]]:
+        """Whatever arrived, waiting up to `timeout` seconds for the first message."""
+        deadline = time.monotonic() + timeout
+        pause = 0.0002
+        while True:
+            got = self.drain()
+            if got or time.monotonic() >= deadline:
+                return got
+            time.sleep(pause)
+            pause = min(pause * 2, 0.005)
+
+    def _decode(self, sample) -> wire.Message | None:
+        try:
+            msg = wire.decode(sample.payload.to_bytes())
+        except wire.WireError as exc:
+            self.rejected += 1
+            if self._log is not None:
+                self._log(f"rejected a message on {sample.key_expr}: {exc}")
+            return None
+        if not self._dedupe.fresh(msg):
+            self.duplicates += 1
+            return None
+        return msg
+
+
+def wait_for_tokens(session: zenoh.Session, keys: wire.Keys, wanted: set[tuple[str, str]], timeout: float,
+                    should_stop=lambda: False) -> set[tuple[str, str]]:
+    """Block until every (role, id) in `wanted` has a liveliness token; returns those still missing."""
+    deadline = time.monotonic() + timeout
+    missing = set(wanted)
+    while missing and time.monotonic() < deadline and not should_stop():
+        missing = wanted - alive(session, keys)
+        if missing:
+            time.sleep(0.05)
+    return missing
+
+
+def alive(session: zenoh.Session, keys: wire.Keys, timeout: float = 1.0) -> set[tuple[str, str]]:
+    """(role, id) of every process of this run whose liveliness token is up."""
+    found = set()
+    for reply in session.liveliness().get(keys.tokens, timeout=timeout):
+        if reply.ok is not None and (parsed := wire.parse_token(str(reply.ok.key_expr))) is not None:
+            found.add(parsed)
+    return found

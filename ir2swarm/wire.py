@@ -1,0 +1,383 @@
+"""Key space and wire format of the Zenoh runtime (one module, so every process agrees).
+
+Key space (``<run>`` is the run id; data and liveliness live under separate prefixes):
+
+* ``ir2/<run>/world/obs/<k>``     world -> robot k: its own pose, distance and scan for a tick
+* ``ir2/<run>/world/links``       world -> broker: the tick's link matrix (comms model on the truth)
+* ``ir2/<run>/world/progress``    world -> launch: tick, explored %, links (the progress bar)
+* ``ir2/<run>/world/control``     world -> everyone: stop
+* ``ir2/<run>/robot/<k>/decision`` robot k -> world: next waypoint, cells known
+* ``ir2/<run>/radio/tx/<k>``      robot k -> broker only (what it shares, addressed to a teammate)
+* ``ir2/<run>/radio/rx/<k>``      broker -> robot k only (what the radio let through)
+* ``ir2/<run>/robot/<k>/resync``  queryable of robot k: its whole belief since a version
+* ``ir2lv/<run>/<role>/<id>``     liveliness token of each process (role: world, broker, robot)
+
+Every message is one msgpack envelope ``{v, from, seq, tick, kind, body}``: schema version, sender
+(``role/id``), per-sender sequence number (receivers drop duplicates by (sender, seq)), tick and
+kind. numpy arrays travel as raw bytes + dtype + shape (deflated when that saves a quarter), tuples
+and numpy scalars keep their type, so a planner's intent arrives exactly as it left. Belief deltas
+use the belief's own compact encoding (`ir2swarm.belief.encode_delta`). `decode` checks the
+envelope and the body's schema for its kind, and raises `WireError` (only) for anything wrong.
+"""
+
+from __future__ import annotations
+
+import re
+import zlib
+from dataclasses import dataclass, field
+from typing import Any, Callable
+
+import msgpack
+import numpy as np
+
+from ir2swarm.belief import BeliefDelta, DeltaError, decode_delta
+
+SCHEMA_VERSION = 1
+DATA_PREFIX = "ir2"
+LIVELINESS_PREFIX = "ir2lv"
+ROLES = ("world", "broker", "robot")
+MAX_MESSAGE_BYTES = 64 << 20
+_COMPRESS_FROM = 256  # bytes; smaller arrays are not worth a zlib call
+_EXT_ARRAY, _EXT_TUPLE, _EXT_SCALAR = 1, 2, 3
+_DTYPES = {np.dtype(t).str for t in (bool, np.uint8, np.int8, np.uint16, np.int16, np.uint32, np.int32,
+                                     np.uint64, np.int64, np.float32, np.float64)}
+_RUN_ID = re.compile(r"^[A-Za-z0-9_.-]{1,64}$")
+
+
+class WireError(ValueError):
+    """A message that cannot be decoded or does not match its kind's schema."""
+
+
+# -- key space -----------------------------------------------------------------------------------
+
+def check_run_id(run: str) -> str:
+    if not isinstance(run, str) or not _RUN_ID.match(run) or run in (".", ".."):
+        raise ValueError(f"run id {run!r}: use 1-64 letters, digits, '_', '-' or '.'")
+    return run
+
+
+@dataclass(frozen=True)
+class Keys:
+    run: str
+
+    def __post_init__(self) -> None:
+        check_run_id(self.run)
+
+    @property
+    def base(self) -> str:
+        return f"{DATA_PREFIX}/{self.run}"
+
+    def obs(self, k: int) -> str:
+        return f"{self.base}/world/obs/{int(k)}"
+
+    @property
+    def links(self) -> str:
+        return f"{self.base}/world/links"
+
+    @property
+    def progress(self) -> str:
+        return f"{self.base}/world/progress"
+
+    @property
+    def control(self) -> str:
+        return f"{self.base}/world/control"
+
+    def decision(self, k: int | str) -> str:
+        return f"{self.base}/robot/{k}/decision"
+
+    def tx(self, k: int | str) -> str:
+        return f"{self.base}/radio/tx/{k}"
+
+    def rx(self, k: int) -> str:
+        return f"{self.base}/radio/rx/{int(k)}"
+
+    def resync(self, k: int) -> str:
+        return f"{self.base}/robot/{int(k)}/resync"
+
+    def token(self, role: str, ident: int | str = 0) -> str:
+        if role not in ROLES:
+            raise ValueError(f"unknown role {role!r}")
+        return f"{LIVELINESS_PREFIX}/{self.run}/{role}/{ident}"
+
+    @property
+    def tokens(self) -> str:
+        return f"{LIVELINESS_PREFIX}/{self.run}/**"
+
+
+def parse_token(key: str) -> tuple[str, str] | None:
+    """(role, id) of a liveliness key of this layout, None for anything else."""
+    parts = str(key).split("/")
+    if len(parts) == 4 and parts[0] == LIVELINESS_PREFIX and parts[2] in ROLES:
+        return parts[2], parts[3]
+    return None
+
+
+# -- values: arrays, tuples and numpy scalars as msgpack extensions -----------------------------------
+
+def _default(obj: Any) -> Any:
+    if isinstance(obj, np.ndarray):
+        return msgpack.ExtType(_EXT_ARRAY, _pack_array(obj))
+    if isinstance(obj, np.generic):
+        arr = np.asarray(obj)
+        if arr.dtype.str not in _DTYPES:
+            raise TypeError(f"cannot send numpy scalar of dtype {arr.dtype}")
+        return msgpack.ExtType(_EXT_SCALAR, _packb([arr.dtype.str, arr.tobytes()]))
+    if isinstance(obj, tuple):
+        return msgpack.ExtType(_EXT_TUPLE, _packb(list(obj)))
+    if isinstance(obj, (list, dict)):  # subclasses (strict_types sends them here)
+        return list(obj) if isinstance(obj, list) else dict(obj)
+    raise TypeError(f"cannot send a {type(obj).__name__}")
+
+
+def _pack_array(arr: np.ndarray) -> bytes:
+    arr = np.ascontiguousarray(arr)
+    if arr.dtype.str not in _DTYPES:
+        raise TypeError(f"cannot send an array of dtype {arr.dtype}")
+    raw = arr.tobytes()
+    packed, compressed = raw, False
+    if len(raw) >= _COMPRESS_FROM:
+        squeezed = zlib.compress(raw, 1)
+        if len(squeezed) < 0.75 * len(raw):
+            packed, compressed = squeezed, True
+    return _packb([arr.dtype.str, list(arr.shape), compressed, packed])
+
+
+def _packb(obj: Any) -> bytes:
+    return msgpack.packb(obj, use_bin_type=True, strict_types=True, default=_default)
+
+
+def _ext_hook(code: int, data: bytes) -> Any:
+    if code == _EXT_ARRAY:
+        dtype, shape, compressed, packed = _unpackb(data)
+        if dtype not in _DTYPES or not isinstance(shape, list) or not all(
+                isinstance(s, int) and not isinstance(s, bool) and 0 <= s for s in shape) or len(shape) > 8:
+            raise WireError(f"bad array header {dtype!r} {shape!r}")
+        nbytes = int(np.prod(shape, dtype=np.int64)) * np.dtype(dtype).itemsize
+        if not isinstance(packed, bytes) or nbytes > MAX_MESSAGE_BYTES:
+            raise WireError("bad array body")
+        if compressed is True:
+            inflater = zlib.decompressobj()
+            packed = inflater.decompress(packed, nbytes + 1)
+        elif compressed is not False:
+            raise WireError("bad array compression flag")
+        if len(packed) != nbytes:
+            raise WireError(f"array body holds {len(packed)} bytes, {dtype}{shape} needs {nbytes}")
+        return np.frombuffer(packed, dtype=dtype).reshape(shape).copy()
+    if code == _EXT_TUPLE:
+        items = _unpackb(data)
+        if not isinstance(items, list):
+            raise WireError("bad tuple")
+        return tuple(items)
+    if code == _EXT_SCALAR:
+        dtype, raw = _unpackb(data)
+        if dtype not in _DTYPES or not isinstance(raw, bytes) or len(raw) != np.dtype(dtype).itemsize:
+            raise WireError("bad numpy scalar")
+        return np.frombuffer(raw, dtype=dtype)[0]
+    raise WireError(f"unknown extension type {code}")
+
+
+def _unpackb(data: bytes) -> Any:
+    return msgpack.unpackb(data, raw=False, strict_map_key=False, ext_hook=_ext_hook)
+
+
+def pack_value(obj: Any) -> bytes:
+    """msgpack with numpy arrays, numpy scalars and tuples kept exactly."""
+    try:
+        return _packb(obj)
+    except (TypeError, ValueError, OverflowError) as exc:
+        raise WireError(f"cannot encode: {exc}") from exc
+
+
+def unpack_value(data: bytes) -> Any:
+    """Inverse of `pack_value`; WireError (only) for anything malformed."""
+    if not isinstance(data, (bytes, bytearray, memoryview)):
+        raise WireError(f"expected bytes, got {type(data).__name__}")
+    if len(data) > MAX_MESSAGE_BYTES:
+        raise WireError(f"message of {len(data)} bytes exceeds {MAX_MESSAGE_BYTES}")
+    try:
+        return _unpackb(bytes(data))
+    except WireError:
+        raise
+    except Exception as exc:  # msgpack raises many types (ExtraData, FormatError, ValueError, ...)
+        raise WireError(f"malformed message: {type(exc).__name__}: {exc}") from None
+
+
+# -- body schemas ---------------------------------------------------------------------------------
+
+def _int(v: Any) -> bool:
+    return isinstance(v, (int, np.integer)) and not isinstance(v, (bool, np.bool_))
+
+
+def _num(v: Any) -> bool:
+    return (isinstance(v, (int, float, np.integer, np.floating))) and not isinstance(v, (bool, np.bool_))
+
+
+def _array(ndim: int | None = None, kinds: str = "biuf", last: int | None = None) -> Callable[[Any], bool]:
+    def ok(v: Any) -> bool:
+        return (isinstance(v, np.ndarray) and v.dtype.kind in kinds and (ndim is None or v.ndim == ndim)
+                and (last is None or (v.ndim >= 1 and v.shape[-1] == last)))
+    return ok
+
+
+def _optional(check: Callable[[Any], bool]) -> Callable[[Any], bool]:
+    return lambda v: v is None or check(v)
+
+
+def _ints(v: Any) -> bool:
+    return isinstance(v, list) and all(_int(x) for x in v)
+
+
+def _xy(v: Any) -> bool:
+    return isinstance(v, (list, tuple, np.ndarray)) and len(v) == 2 and all(_int(x) for x in v)
+
+
+def _record(v: Any) -> bool:
+    return (isinstance(v, dict) and set(v) == {"position", "step", "explored_cells", "intent"}
+            and _array(1, "iu", 2)(v["position"]) and _int(v["step"]) and _int(v["explored_cells"])
+            and isinstance(v["intent"], dict))
+
+
+def _records(v: Any) -> bool:
+    return isinstance(v, dict) and all(_int(k) and _record(r) for k, r in v.items())
+
+
+def _graph(v: Any) -> bool:
+    return v is None or (isinstance(v, dict) and set(v) == {"nodes", "edges"} and _array(2, "iuf", 2)(v["nodes"])
+                         and _array(2, "iu", 2)(v["edges"]))
+
+
+def _start(v: Any) -> bool:
+    return (isinstance(v, dict) and set(v) == {"n_robots", "shape", "starts"} and _int(v["n_robots"])
+            and 1 <= v["n_robots"] <= 1024 and _ints(v["shape"]) and len(v["shape"]) == 2
+            and all(0 < s <= 100_000 for s in v["shape"]) and _array(2, "iu", 2)(v["starts"])
+            and len(v["starts"]) == v["n_robots"])
+
+
+# kind -> field -> check; every field is required (None where allowed), no others accepted
+SCHEMAS: dict[str, dict[str, Callable[[Any], bool]]] = {
+    "obs": {"pose": _array(1, "iu", 2), "distance": _num, "rows": _array(1, "iu"), "cols": _array(1, "iu"),
+            "occupied": _array(1, "b"), "connected": _ints, "start": _optional(_start)},
+    "decision": {"target": _optional(_xy), "free_cells": _int},
+    "links": {"links": _array(2, "b"), "positions": _array(2, "iuf", 2), "robots": _ints},
+    "progress": {"explored": _num, "links": _int, "components": _int, "n_robots": _int, "done": lambda v: isinstance(v, bool)},
+    "share": {"dst": _int, "belief": lambda v: isinstance(v, bytes), "record": _record, "teammates": _records,
+              "graph": _graph},
+    "tick_end": {"sent": _int},
+    "delivered": {"members": _ints, "count": _int},
+    "stop": {"reason": lambda v: isinstance(v, str), "success": lambda v: isinstance(v, bool)},
+    "resync": {"belief": lambda v: isinstance(v, bytes)},
+}
+_ENVELOPE = {"v", "from", "seq", "tick", "kind", "body"}
+
+
+@dataclass(frozen=True)
+class Message:
+    sender: str  # "role/id"
+    seq: int
+    tick: int
+    kind: str
+    body: dict
+    raw: bytes = field(default=b"", repr=False, compare=False)  # the bytes it came in (relays pass them on)
+
+    @property
+    def sender_id(self) -> int:
+        return int(self.sender.split("/")[1])
+
+
+def encode(sender: str, seq: int, tick: int, kind: str, body: dict) -> bytes:
+    """One envelope; the body is checked against its kind's schema first (a bug, not a bad peer)."""
+    _check_body(kind, body)
+    return pack_value({"v": SCHEMA_VERSION, "from": sender, "seq": int(seq), "tick": int(tick), "kind": kind,
+                       "body": body})
+
+
+def decode(data: bytes) -> Message:
+    msg = unpack_value(data)
+    if not isinstance(msg, dict) or set(msg) != _ENVELOPE:
+        raise WireError("not an ir2 envelope")
+    if msg["v"] != SCHEMA_VERSION:
+        raise WireError(f"schema version {msg['v']!r}, this build speaks {SCHEMA_VERSION}")
+    sender, seq, tick, kind = msg["from"], msg["seq"], msg["tick"], msg["kind"]
+    if not isinstance(sender, str) or parse_token(f"{LIVELINESS_PREFIX}/x/{sender}") is None:
+        raise WireError(f"bad sender {sender!r}")
+    try:
+        int(sender.split("/")[1])
+    except ValueError:
+        raise WireError(f"bad sender id {sender!r}") from None
+    if not (_int(seq) and seq >= 0 and _int(tick) and tick >= 0):
+        raise WireError("sequence number and tick must be non-negative integers")
+    if not isinstance(kind, str) or kind not in SCHEMAS:
+        raise WireError(f"unknown message kind {kind!r}")
+    _check_body(kind, msg["body"])
+    return Message(sender, int(seq), int(tick), kind, msg["body"], bytes(data))
+
+
+def _check_body(kind: str, body: Any) -> None:
+    schema = SCHEMAS.get(kind)
+    if schema is None:
+        raise WireError(f"unknown message kind {kind!r}")
+    if not isinstance(body, dict) or set(body) != set(schema):
+        got = sorted(map(str, body)) if isinstance(body, dict) else type(body).__name__
+        raise WireError(f"{kind}: body fields {got}, expected {sorted(schema)}")
+    for name, check in schema.items():
+        if not check(body[name]):
+            raise WireError(f"{kind}.{name}: bad value")
+
+
+def belief_delta(body: dict) -> BeliefDelta:
+    """The belief delta a share/resync body carries, decoded and checked (WireError)."""
+    try:
+        return decode_delta(body["belief"])
+    except DeltaError as exc:
+        raise WireError(f"bad belief delta: {exc}") from None
+
+
+# -- records ------------------------------------------------------------------------------------------
+
+def record_to_wire(rec: Any) -> dict:
+    return {"position": np.asarray(rec.position, dtype=np.int32), "step": int(rec.step),
+            "explored_cells": int(rec.explored_cells), "intent": dict(rec.intent or {})}
+
+
+def record_from_wire(d: dict):
+    from ir2swarm.sim import TeammateRecord
+
+    return TeammateRecord(np.asarray(d["position"], dtype=np.int32), int(d["step"]), int(d["explored_cells"]),
+                          d["intent"])
+
+
+# -- senders and receivers ----------------------------------------------------------------------------
+
+class Outbox:
+    """Numbers one process's messages (per-sender sequence)."""
+
+    def __init__(self, role: str, ident: int | str = 0):
+        if role not in ROLES:
+            raise ValueError(f"unknown role {role!r}")
+        self.sender = f"{role}/{ident}"
+        self.seq = 0
+
+    def encode(self, kind: str, tick: int, body: dict) -> bytes:
+        self.seq += 1
+        return encode(self.sender, self.seq, tick, kind, body)
+
+
+class Deduper:
+    """Drops messages seen before, by (sender, seq); remembers a window per sender."""
+
+    def __init__(self, window: int = 4096):
+        self.window = window
+        self._seen: dict[str, set[int]] = {}
+        self._floor: dict[str, int] = {}
+
+    def fresh(self, msg: Message) -> bool:
+        seen = self._seen.setdefault(msg.sender, set())
+        floor = self._floor.get(msg.sender, 0)
+        if msg.seq <= floor or msg.seq in seen:
+            return False
+        seen.add(msg.seq)
+        if len(seen) > 2 * self.window:  # forget the oldest half; anything older counts as seen
+            cut = sorted(seen)[len(seen) - self.window]
+            self._floor[msg.sender] = cut - 1
+            self._seen[msg.sender] = {s for s in seen if s >= cut}
+        return True

@@ -1,0 +1,309 @@
+"""`python -m robot_agent --id K`: one robot, never seeing the ground truth.
+
+It keeps the same objects as the in-process evaluation (`Belief`, teammate records, the planner
+from `ir2swarm.planners` via `team_planner`, so any registered planner runs here) and per tick:
+takes its own scan and pose from the world, sends each teammate its radio says it is connected to
+one `share` (belief delta since what that teammate holds, its fresh record, its teammate table for
+information hopping, the planner's `share(peer)` payload) on its own transmit key, waits until the
+broker reports the tick's deliveries done (lockstep), applies what arrived in sender order (beliefs,
+records via `ir2swarm.sim.hop_records`, planner payloads), decides and answers the world.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+from dataclasses import replace
+
+import numpy as np
+import zenoh
+
+from ir2swarm import wire
+from ir2swarm.belief import Belief, encode_delta
+from ir2swarm.eval.episode import team_planner
+from ir2swarm.planners import REGISTRY
+from ir2swarm.planners.base import RobotView
+from ir2swarm.runtime import process
+from ir2swarm.runtime.defaults import DEFAULT_PLANNER
+from ir2swarm.runtime.seeds import episode_seed_for_run
+from ir2swarm.runtime.session import Inbox, client_session, publisher
+from ir2swarm.sim import TeammateRecord, hop_records
+from robot_agent.sharing import BeliefSharing
+
+ROLE = "robot"
+FULL_MAP_EVERY = 1  # ticks between full-map size estimates (for the bytes comparison)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="python -m robot_agent", description=__doc__.splitlines()[0])
+    process.add_common_args(p)
+    p.add_argument("--id", type=int, required=True, help="robot id (0 .. n-1)")
+    p.add_argument("--planner", default=DEFAULT_PLANNER, help=f"one of {', '.join(sorted(REGISTRY))}")
+    p.add_argument("--live", action="store_true", help="also stream the recording to a Rerun viewer")
+    return p
+
+
+def main(argv: list[str] | None = None, parent_pid: int | None = None) -> int:
+    return process.run_cli(serve, build_parser(), argv, parent_pid)
+
+
+class Agent:
+    def __init__(self, args: argparse.Namespace):
+        self.cfg = process.load_run_config(args)
+        if args.planner not in REGISTRY:
+            raise process.ConfigError(f"--planner: unknown planner {args.planner!r} "
+                                      f"(available: {', '.join(sorted(REGISTRY))})")
+        if args.id < 0:
+            raise process.ConfigError(f"--id: must be >= 0, got {args.id}")
+        self.id = args.id
+        self.name = f"{ROLE}-{self.id}"
+        self.planner_name = args.planner
+        self.seed = episode_seed_for_run(args.seed)
+        self.keys = wire.Keys(args.run)
+        self.outbox = wire.Outbox(ROLE, self.id)
+        c = self.cfg.comms
+        # without impairments every member of a component ends a tick holding the same union, so a
+        # teammate's cell count is ours (the simulator's records count after the merge, too)
+        self.exact_sync = c.loss == 0 and c.latency_ticks == 0 and c.bandwidth_bytes_per_tick is None
+        self.lockstep = self.cfg.runtime.lockstep
+        self.recorder = process.make_recorder(args.run, self.name, args.out, live=args.live)
+        self.belief: Belief | None = None
+        self.planner = None
+        self.intent: dict = {}
+        self.teammates: dict[int, TeammateRecord] = {}
+        self.obs_tick = -1  # tick of the observation being worked on
+        self.decided_tick = -1
+        self.shares: dict[int, list[wire.Message]] = {}
+        self.queries: list = []  # pending resync gets: (sender, handler)
+        self.stats = {"shares_sent": 0, "shares_received": 0, "map_delta": 0, "graph_delta": 0,
+                      "full_map_equivalent": 0, "resync_requests": 0, "resyncs": 0, "resync_refused": 0}
+        self.plan_ms: list[float] = []
+        self.stop_reason = None
+
+    def log(self, msg: str) -> None:
+        process.log(self.name, msg)
+
+    # -- main loop -------------------------------------------------------------------------------
+    def run(self, session: zenoh.Session) -> None:
+        keys = self.keys
+        self.session = session
+        inbox = Inbox(session, [keys.obs(self.id), keys.rx(self.id), keys.control], log=self.log)
+        self.inbox = inbox
+        resync_q = session.declare_queryable(keys.resync(self.id), zenoh.handlers.FifoChannel(64))
+        self.pub_tx = publisher(session, keys.tx(self.id))
+        self.pub_decision = publisher(session, keys.decision(self.id))
+        token = session.liveliness().declare_token(keys.token(ROLE, self.id))  # after the subscribers
+        world_seen = False
+        lv = session.liveliness().declare_subscriber(keys.token("world", 0), zenoh.handlers.FifoChannel(16),
+                                                     history=True)
+        try:
+            while not process.stop_requested() and self.stop_reason is None:
+                for key, msg in inbox.poll(0.05):
+                    self.handle(key, msg)
+                while (query := resync_q.try_recv()) is not None:
+                    self.answer_resync(query)
+                self.poll_resyncs()
+                while (sample := lv.try_recv()) is not None:
+                    if sample.kind == zenoh.SampleKind.PUT:
+                        world_seen = True
+                    elif world_seen:
+                        self.stop_reason = "world gone"
+        finally:
+            token.undeclare()
+        self.recorder.close()
+
+    def handle(self, key: str, msg: wire.Message) -> None:
+        if msg.kind == "stop" and msg.sender == "world/0":
+            self.stop_reason = msg.body["reason"]
+        elif msg.kind == "obs" and msg.sender == "world/0" and key == self.keys.obs(self.id):
+            if msg.tick > self.obs_tick:
+                self.on_obs(msg)
+        elif msg.kind == "share" and key == self.keys.rx(self.id) and msg.body["dst"] == self.id:
+            if msg.sender_id != self.id and msg.tick >= self.obs_tick - 1:
+                self.shares.setdefault(msg.tick, []).append(msg)
+                if not self.lockstep:
+                    self.finish_tick()
+        elif msg.kind == "delivered" and msg.sender == "broker/0" and msg.tick == self.obs_tick:
+            self.finish_tick()
+
+    # -- one tick --------------------------------------------------------------------------------
+    def on_obs(self, msg: wire.Message) -> None:
+        b = msg.body
+        if self.belief is None:
+            if b["start"] is None:
+                return  # joined late: without the start message there is no team to plan with
+            self.start(b["start"])
+        t = self.obs_tick = msg.tick
+        self.position = np.asarray(b["pose"], dtype=np.int32)
+        self.distance = float(b["distance"])
+        self.connected = sorted(int(m) for m in b["connected"] if 0 <= m < self.n and m != self.id)
+        self.belief.observe(b["rows"], b["cols"], b["occupied"])
+        self.share(t)
+        if not self.lockstep:
+            self.finish_tick()
+
+    def start(self, start: dict) -> None:
+        self.n = int(start["n_robots"])
+        if self.id >= self.n:
+            raise process.ConfigError(f"--id {self.id}: the world runs {self.n} robots")
+        shape = tuple(start["shape"])
+        self.belief = Belief(shape)
+        self.sharing = BeliefSharing(self.belief)
+        self.planner = team_planner(self.planner_name, self.id, self.n, shape, self.cfg, self.seed)
+        starts = np.asarray(start["starts"], dtype=np.int32)
+        # the relative start positions are known to everybody (as in the simulator's reset)
+        self.teammates = {k: TeammateRecord(starts[k].copy(), 0, 0, {}) for k in range(self.n) if k != self.id}
+        self.log(f"{self.planner_name} planner, {self.n} robots, map {shape}")
+
+    def own_record(self, t: int) -> TeammateRecord:
+        return TeammateRecord(self.position.copy(), t, self.belief.free_cells, dict(self.intent))
+
+    def share(self, t: int) -> None:
+        record = wire.record_to_wire(self.own_record(t))
+        table = {k: wire.record_to_wire(r) for k, r in self.teammates.items()}
+        full = None
+        for k in self.connected:
+            belief = self.sharing.outgoing(k)
+            graph = self.planner.share(k)
+            if graph is not None:
+                graph = {"nodes": np.asarray(graph["nodes"]), "edges": np.asarray(graph["edges"])}
+            body = {"dst": k, "belief": belief, "record": record, "teammates": table, "graph": graph}
+            self.pub_tx.put(self.outbox.encode("share", t, body))
+            self.stats["shares_sent"] += 1
+            self.stats["map_delta"] += len(belief)
+            self.stats["graph_delta"] += len(wire.pack_value(graph)) if graph is not None else 0
+            if full is None:
+                full = len(encode_delta(self.belief.delta_since(0)))
+            self.stats["full_map_equivalent"] += full
+        self.pub_tx.put(self.outbox.encode("tick_end", t, {"sent": len(self.connected)}))
+
+    def finish_tick(self) -> None:
+        t = self.obs_tick
+        if t <= self.decided_tick or self.belief is None:
+            return
+        arrived = sorted(self.shares.pop(t, []), key=lambda m: m.sender_id)
+        if not self.lockstep:  # free-running: whatever came since the last decision counts
+            for old in [k for k in self.shares if k < t]:
+                arrived += self.shares.pop(old)
+            arrived.sort(key=lambda m: (m.sender_id, m.seq))
+        senders = []
+        for m in arrived:
+            j = m.sender_id
+            try:
+                delta = wire.belief_delta(m.body)
+                if not self.sharing.incoming(j, delta):
+                    self.request_resync(j)
+            except (wire.WireError, ValueError) as exc:
+                self.inbox.rejected += 1
+                self.log(f"dropped a share from robot {j}: {exc}")
+                continue
+            self.stats["shares_received"] += 1
+            senders.append(m)
+        self.hop(t, senders)
+        for m in senders:  # the planners' bulky state, in sender order (as eval's exchange)
+            if m.body["graph"] is not None:
+                self.planner.receive(m.sender_id, m.body["graph"])
+        self.decide(t)
+
+    def hop(self, t: int, senders: list[wire.Message]) -> None:
+        """Information hopping over this tick's component, by the simulator's own rule."""
+        by_id = {}
+        for m in senders:
+            by_id.setdefault(m.sender_id, m)  # one per sender (free-running may bring several)
+        fresh = {self.id: self.own_record(t)}
+        tables = {self.id: self.teammates}
+        for j, m in by_id.items():
+            rec = wire.record_from_wire(m.body["record"])
+            if self.exact_sync:
+                rec = replace(rec, explored_cells=self.belief.free_cells)
+            fresh[j] = rec
+            tables[j] = {int(k): wire.record_from_wire(r) for k, r in m.body["teammates"].items()}
+        hop_records(sorted(fresh), fresh, tables, self.n)
+
+    def decide(self, t: int) -> None:
+        view = RobotView(self.id, self.n, t, self.position.copy(), self.belief, self.teammates,
+                         list(self.connected), self.distance, sensor_range=float(self.cfg.sim.sensor_range))
+        t0 = time.perf_counter()
+        d = self.planner.decide(view)
+        self.plan_ms.append((time.perf_counter() - t0) * 1e3)
+        self.intent = dict(d.intent or {})
+        target = None if d.target is None else (int(d.target[0]), int(d.target[1]))
+        self.pub_decision.put(self.outbox.encode("decision", t, {"target": target,
+                                                                 "free_cells": int(self.belief.free_cells)}))
+        self.decided_tick = t
+        self.record(t)
+
+    def record(self, t: int) -> None:
+        self.recorder.set_tick(t)
+        self.recorder.scalars(self.id, explored_cells=self.belief.free_cells, distance=self.distance)
+        self.recorder.robot_belief(self.id, self.belief.grid)  # the recorder writes every few ticks
+        g = getattr(getattr(self.planner, "graph", None), "combined", None)
+        if g is not None and t % 5 == 0:
+            coo = g.adjacency.tocoo()
+            once = coo.row < coo.col
+            edges = np.stack([coo.row[once], coo.col[once]], axis=1)
+            route = list(getattr(self.planner, "route", []) or []) or None
+            self.recorder.robot_graph(self.id, g.xy, edges, route)
+
+    # -- resync ----------------------------------------------------------------------------------
+    def request_resync(self, j: int) -> None:
+        since = self.sharing.resync_from(j)
+        handler = self.session.get(f"{self.keys.resync(j)}?since={since}&from={self.id}",
+                                   zenoh.handlers.FifoChannel(4), timeout=self.cfg.runtime.tick_timeout)
+        self.queries.append((j, handler))
+        self.stats["resync_requests"] += 1
+
+    def poll_resyncs(self) -> None:
+        keep = []
+        for j, handler in self.queries:
+            try:
+                reply = handler.try_recv()
+            except Exception:  # the query finished without a reply (timed out)
+                continue
+            if reply is None:
+                keep.append((j, handler))
+                continue
+            if reply.ok is None:
+                self.stats["resync_refused"] += 1
+                continue
+            try:
+                msg = wire.decode(reply.ok.payload.to_bytes())
+                if msg.kind != "resync" or msg.sender != f"robot/{j}":
+                    raise wire.WireError(f"unexpected {msg.kind} from {msg.sender}")
+                self.sharing.apply_resync(j, wire.belief_delta(msg.body))
+                self.stats["resyncs"] += 1
+            except (wire.WireError, ValueError) as exc:
+                self.inbox.rejected += 1
+                self.log(f"bad resync from robot {j}: {exc}")
+        self.queries = keep
+
+    def answer_resync(self, query) -> None:
+        """Serve a teammate's resync, but only over the radio we have now: to a connected teammate."""
+        try:
+            params = query.parameters
+            requester, since = int(params.get("from", "-1")), int(params.get("since", "0"))
+            if self.belief is None or requester not in getattr(self, "connected", []):
+                query.reply_err(b"not connected")
+                return
+            body = {"belief": self.sharing.reply_resync(since)}
+            query.reply(query.key_expr, self.outbox.encode("resync", max(self.obs_tick, 0), body))
+        except ValueError:
+            query.reply_err(b"bad resync query")
+        finally:
+            query.drop()
+
+    def report(self) -> dict:
+        ms = sorted(self.plan_ms)
+        return {"id": self.id, "planner": self.planner_name, "stop": self.stop_reason or "signal",
+                "decisions": len(self.plan_ms), "plan_ms_median": ms[len(ms) // 2] if ms else None,
+                "rejected": self.inbox.rejected, "duplicates": self.inbox.duplicates,
+                "gaps": self.sharing.gaps if self.belief is not None else 0, **self.stats}
+
+
+def serve(args: argparse.Namespace) -> int:
+    agent = Agent(args)
+    with client_session(args.connect) as session:
+        agent.run(session)
+    process.write_report(args.out, agent.name, agent.report())
+    agent.log(f"stopped ({agent.stop_reason or 'signal'}) after {len(agent.plan_ms)} decisions")
+    return 0

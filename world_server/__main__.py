@@ -1,0 +1,5 @@
+import sys
+
+from world_server.server import main
+
+sys.exit(main())
