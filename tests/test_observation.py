@@ -218,3 +218,7 @@ def test_planner_forgets_a_pose_seen_empty_until_a_newer_record():
     assert decide(4, (250, 13), newer) is not None  # news after the sighting: believed again
     assert decide(5, (30, 13), newer, connected=[1]) is not None  # linked: exact, never dropped
     assert p.visits[p.graph.node_id((10, 13))] == 2 and p.visits[p.graph.node_id((250, 13))] == 2
+    obs = p.observation(RobotView(0, 2, 5, np.array([30, 13]), b, {1: newer}, [1], 0.0, 80.0))
+    guide = dict(zip(map(tuple, obs.node_xy.tolist()), obs.features[:, GUIDEPOST].tolist()))
+    assert guide[(10, 13)] == pytest.approx(np.log2(3)) and guide[(30, 13)] == 1
+    assert obs.features[[tuple(v) for v in obs.node_xy.tolist()].index((60, 13)), POSITION] == 1

@@ -92,6 +92,14 @@ class GraphPlanner(Planner):
             out[k] = dataclasses.replace(rec, position=None) if drop else rec
         return out
 
+    def observation(self, view: RobotView, params=None, map_surplus: bool = True):
+        """The IR2 observation of this decision (call after `refresh`): the believed teammates and
+        the visit counts, so training, eval and the runtime all feed the network the same inputs."""
+        from ir2swarm.observation import build_observation
+
+        return build_observation(self.graph, view.position, self.believed, view.belief.free_cells, self.visits,
+                                 params, map_surplus)
+
     @property
     def visited(self) -> set[int]:
         """Node ids this robot stood on when deciding."""
