@@ -25,6 +25,33 @@ def _bench(args: argparse.Namespace) -> int:
     return 0
 
 
+def _view(args: argparse.Namespace) -> int:
+    """Open RUN_DIR/recording.rrd in the Rerun viewer; print the command where there is no display."""
+    import os
+    import shlex
+    import subprocess
+    from pathlib import Path
+
+    path = Path(args.run_dir)
+    if path.is_dir():
+        path = path / "recording.rrd"
+    if not path.is_file():
+        print(f"error: no recording at {path}", file=sys.stderr)
+        return 2
+    from ir2swarm.recording import _rerun_cli
+
+    try:
+        command = [_rerun_cli(), str(path)]
+    except RuntimeError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    has_display = os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY") or sys.platform in ("darwin", "win32")
+    if not has_display:
+        print(f"no display here; open the recording with (a rerun-sdk 0.46 viewer): {shlex.join(command)}")
+        return 0
+    return subprocess.run(command).returncode
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="ir2swarm", description="Multi-robot exploration under sparse, intermittent connectivity (IR2)."
@@ -41,6 +68,10 @@ def build_parser() -> argparse.ArgumentParser:
     bench.add_argument("--json", metavar="FILE", help="also write the figures as JSON")
     bench.add_argument("--seed", type=int, default=0)
     bench.set_defaults(func=_bench)
+
+    view = sub.add_parser("view", help="open a run's recording (RUN_DIR/recording.rrd) in the Rerun viewer")
+    view.add_argument("run_dir", metavar="RUN_DIR", help="a run directory (or an .rrd file)")
+    view.set_defaults(func=_view)
 
     from ir2swarm.eval import cli as eval_cli
 
