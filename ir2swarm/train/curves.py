@@ -48,8 +48,9 @@ def plot_log(log_csv: str | Path, out_png: str | Path, window: int = 20) -> Path
         if p0 != p1:
             for ax in axes:
                 ax.axvline(t1, color="gray", lw=0.8, ls=":")
-    for ax in axes[1:]:
-        ax.legend(fontsize=7)
+    for ax in axes:
+        if ax.get_legend_handles_labels()[0]:
+            ax.legend(fontsize=7)
     fig.tight_layout()
     fig.savefig(out_png, dpi=80)
     plt.close(fig)

@@ -100,7 +100,7 @@ class SACLearner:
         torch.nn.utils.clip_grad_norm_(self.critic.parameters(), cfg.critic_clip)
         self.q_opt.step()
 
-        out = {"q_loss": float(q_loss), "q_mean": float(q1a.mean()), "alpha": float(alpha)}
+        out = {"q_loss": q_loss.item(), "q_mean": q1a.mean().item(), "alpha": alpha.item()}
         if self.updates >= cfg.critic_warmup:
             logits = self.policy(s)
             p, logp = masked_distribution(logits)
@@ -121,7 +121,7 @@ class SACLearner:
             self.a_opt.zero_grad()
             a_loss.backward()
             self.a_opt.step()
-            out.update({"pi_loss": float(pi_loss), "entropy": float(entropy.mean())})
+            out.update({"pi_loss": pi_loss.item(), "entropy": entropy.mean().item()})
         self.updates += 1
         if self.updates % cfg.target_copy_every == 0:
             self.target.load_state_dict(self.critic.state_dict())

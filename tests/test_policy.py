@@ -1,0 +1,100 @@
+"""The IR2 network, its batching and model files."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+
+from ir2swarm.policy import GraphInput, ModelError, PolicyNet, TwinCritic, collate, load_model, net_config, save_model
+from ir2swarm.policy.network import masked_distribution
+
+
+def random_graph(rng: np.random.Generator, n: int, k: int = 30, degree: int = 4) -> GraphInput:
+    """A connected random graph as the observation builder would hand it over."""
+    adj = np.eye(n, dtype=bool)
+    for i in range(1, n):  # a spanning chain, plus random chords
+        adj[i, i - 1] = adj[i - 1, i] = True
+    for _ in range(n * degree // 2):
+        a, b = rng.integers(0, n, size=2)
+        adj[a, b] = adj[b, a] = True
+    feats = rng.normal(size=(n, 6)).astype(np.float32)
+    current = int(rng.integers(n))
+    nbrs = np.concatenate([[current], np.flatnonzero(adj[current] & (np.arange(n) != current))])[:k]
+    slots = np.full(k, -1, dtype=np.int64)
+    slots[: len(nbrs)] = nbrs
+    rows, cols = np.nonzero(adj)
+    order = np.lexsort((cols != rows, rows))
+    indptr = np.searchsorted(rows[order], np.arange(n + 1)).astype(np.int32)
+    return GraphInput(feats, indptr, cols[order].astype(np.int32), current, slots, slots >= 0)
+
+
+@pytest.fixture
+def net():
+    torch.manual_seed(0)
+    return PolicyNet(net_config("tiny")).eval()
+
+
+def test_encoder_attends_only_along_graph_edges():
+    torch.manual_seed(0)
+    cfg = net_config({"n_features": 6, "dim": 16, "encoder_layers": 1, "heads": 2, "ff_dim": 32, "decoder_layers": 1})
+    trunk = PolicyNet(cfg).trunk.eval()
+    g = random_graph(np.random.default_rng(1), 12, degree=1)
+    b = collate([g])
+    adj = b["adj"][0].numpy()
+    i = int(np.flatnonzero(adj.sum(1) < 12)[0])
+    j = int(np.flatnonzero(~adj[i])[0])  # a node i cannot see
+    with torch.no_grad():
+        h = trunk.embed(b["features"])
+        out = trunk.encoder[0](h, b["adj"])
+        b2 = {k: v.clone() for k, v in b.items()}
+        b2["features"][0, j] += 5.0
+        out2 = trunk.encoder[0](trunk.embed(b2["features"]), b2["adj"])
+    assert torch.allclose(out[0, i], out2[0, i], atol=1e-6)  # unchanged: j is not i's neighbour
+    assert not torch.allclose(out[0, j], out2[0, j])
+
+
+def test_padding_does_not_change_a_graph_s_output(net):
+    rng = np.random.default_rng(2)
+    small, big = random_graph(rng, 9), random_graph(rng, 40)
+    with torch.no_grad():
+        alone = net(collate([small]))
+        batched = net(collate([big, small]))
+    assert torch.allclose(alone[0], batched[1], atol=1e-5)
+
+
+def test_logits_are_clipped_and_masked(net):
+    g = random_graph(np.random.default_rng(3), 20)
+    with torch.no_grad():
+        logits = net(collate([g]))[0]
+    empty = ~torch.from_numpy(g.slot_mask)
+    assert torch.isinf(logits[empty]).all() and (logits[empty] < 0).all()
+    assert (logits[~empty].abs() <= net.cfg.logit_clip + 1e-6).all()
+    p, logp = masked_distribution(logits[None])
+    assert torch.isclose(p.sum(), torch.tensor(1.0)) and (p[0, empty] == 0).all() and torch.isfinite(logp).all()
+
+
+def test_twin_critics_score_every_slot_independently(net):
+    torch.manual_seed(0)
+    critic = TwinCritic(net.cfg)
+    b = collate([random_graph(np.random.default_rng(4), 15)])
+    q1, q2 = critic(b)
+    assert q1.shape == q2.shape == (1, 30)
+    assert not torch.allclose(q1, q2)  # two networks, not one twice
+
+
+def test_model_file_round_trip_and_bad_files(tmp_path, net):
+    path = save_model(tmp_path / "m.pt", net, {"stage": 1})
+    loaded, meta = load_model(path)
+    assert meta["stage"] == 1
+    b = collate([random_graph(np.random.default_rng(5), 10)])
+    with torch.no_grad():
+        assert torch.equal(loaded(b), net(b))
+    (tmp_path / "junk.pt").write_bytes(b"not a model")
+    with pytest.raises(ModelError, match="junk.pt"):
+        load_model(tmp_path / "junk.pt")
+    with pytest.raises(ModelError, match="no model file"):
+        load_model(tmp_path / "missing.pt")
+    torch.save({"something": 1}, tmp_path / "other.pt")
+    with pytest.raises(ModelError, match="not an ir2swarm model"):
+        load_model(tmp_path / "other.pt")

@@ -1,0 +1,155 @@
+"""Training: reward pieces, teacher labels, and a smoke run that checkpoints and resumes exactly."""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from ir2swarm.config import ConfigError, load_config
+from ir2swarm.maps import GroundTruth, generate
+from ir2swarm.policy import PolicyNet, collate, net_config
+from ir2swarm.train.config import load_train_config
+from ir2swarm.train.env import SwarmEnv
+from ir2swarm.train.reward import RewardConfig, frontier_removed, pooled_frontier, step_rewards
+from ir2swarm.train.trainer import Trainer, episode_spec, evaluation_seeds
+
+SMOKE = str(Path(__file__).resolve().parents[1] / "configs" / "train-smoke.yaml")
+
+
+def test_pooled_frontier_merges_beliefs_and_pools():
+    a = np.zeros((8, 8), np.uint8)
+    b = np.zeros((8, 8), np.uint8)
+    a[0:4, 0:4] = 1  # robot A knows the top-left block free
+    b[0:4, 0:8] = 1  # robot B knows the whole top half free
+    f = pooled_frontier([a, b], pool=4)
+    # merged: top half free, bottom half unknown -> frontier only in the top row of blocks
+    assert f.tolist() == [[True, True], [False, False]]
+    assert pooled_frontier([a], pool=4).tolist() == [[True, False], [False, False]]
+
+
+def test_frontier_removed_counts_only_points_in_a_robot_s_range():
+    before = np.array([[True, True, False, False]])
+    after = np.array([[False, True, False, False]])
+    pos = np.array([[1.5, 1.5], [100.0, 100.0]])  # robot 0 sits on block 0, robot 1 far away
+    assert frontier_removed(before, after, pos, pool=4, sensor_range=10).tolist() == [1.0, 0.0]
+
+
+def test_step_rewards_follow_the_coefficients():
+    cfg = RewardConfig()
+    r = step_rewards(cfg, removed=np.array([25.0]), utility_feature=np.array([0.5]), surplus=np.array([0.2]),
+                     travelled=np.array([512.0]), done=True, utility_scale=1 / 50)
+    # 25/25 + (0.5*50)/50 + 0.2 - 512/512 + 40
+    assert r.tolist() == pytest.approx([1.0 + 0.5 + 0.2 - 1.0 + 40.0])
+
+
+def small_map() -> GroundTruth:
+    free = np.zeros((60, 80), bool)
+    free[5:55, 5:75] = True
+    free[5:40, 38:42] = False  # a wall with a gap at the bottom
+    return GroundTruth(free, (8, 8, 14, 14), name="box")
+
+
+def test_teacher_labels_point_along_the_teacher_s_move():
+    cfg = load_config(None, {"sim": {"max_steps": 30, "sensor_range": 20}})
+    policy = PolicyNet(net_config("tiny"))
+    env = SwarmEnv(cfg, teacher="nearest", policy=policy)
+    preps = env.reset(small_map(), 2, seed=3)
+    steps = 0
+    while True:
+        for i, prep in enumerate(preps):
+            d = env.teacher_decisions[i]
+            if d.target is None or prep is None:
+                continue
+            node = prep.obs.neighbor_indices[env.labels[i]]
+            assert node >= 0
+            pos = env.views[i].position
+            # the labelled node lies in the direction the teacher drives (not behind the robot)
+            to_target = np.asarray(d.target, float) - pos
+            to_node = prep.graph.xy[node] - pos
+            if np.hypot(*to_target) > 0 and np.hypot(*to_node) > 0:
+                assert np.dot(to_target, to_node) > 0
+        res = env.step([0] * env.n_robots, use_teacher=[True] * env.n_robots)
+        steps += 1
+        if res.done or res.truncated:
+            break
+        preps = env.observe()
+    assert steps > 3
+
+
+def test_training_seeds_avoid_evaluation_seeds():
+    cfg = load_train_config(SMOKE)
+    seeds = {episode_spec(cfg, i, None)["seed"] for i in range(200)}
+    assert len(seeds) == 200 and not seeds & evaluation_seeds()
+
+
+def test_bad_training_config_names_the_key(tmp_path):
+    p = tmp_path / "t.yaml"
+    p.write_text("bc: {teachr: nearest}\n")
+    with pytest.raises(ConfigError, match="bc.teachr"):
+        load_train_config(p)
+    p.write_text("env: {sim: {max_step: 3}}\n")
+    with pytest.raises(ConfigError, match="sim.max_step"):
+        load_train_config(p)
+
+
+def _params(module: torch.nn.Module) -> dict:
+    return {k: v.detach().clone() for k, v in module.state_dict().items()}
+
+
+def test_smoke_training_learns_checkpoints_and_resumes_identically(tmp_path):
+    cfg = load_train_config(SMOKE, {"out": str(tmp_path / "run")})
+    trainer = Trainer(cfg, progress=False)
+    before = _params(trainer.policy)
+    trainer.run()
+    after = _params(trainer.policy)
+    assert any(not torch.equal(before[k], after[k]) for k in before)  # it learnt something
+    rows = list(csv.DictReader(open(tmp_path / "run" / "log.csv")))
+    losses = [float(r[k]) for r in rows for k in ("bc_loss", "q_loss", "pi_loss") if r.get(k)]
+    assert losses and all(np.isfinite(losses))
+    assert {r["phase"] for r in rows} >= {"bc", "sac", "val"}
+    assert (tmp_path / "run" / "curve.png").stat().st_size > 0
+
+    resumed = Trainer(cfg, resume=True, progress=False)
+    for k, v in _params(trainer.policy).items():
+        assert torch.equal(v, resumed.policy.state_dict()[k])
+    for k, v in trainer.sac.critic.state_dict().items():
+        assert torch.equal(v, resumed.sac.critic.state_dict()[k])
+    assert resumed.episode == trainer.episode and resumed.updates == trainer.updates
+    assert resumed.rng.bit_generator.state == trainer.rng.bit_generator.state
+    assert float(resumed.sac.log_alpha) == float(trainer.sac.log_alpha)
+    assert resumed.bc.opt.state_dict()["state"].keys() == trainer.bc.opt.state_dict()["state"].keys()
+
+    # a longer budget continues the same log from where it stopped
+    longer = dataclasses.replace(cfg, sac=dataclasses.replace(cfg.sac, episodes=cfg.sac.episodes + 1))
+    more = Trainer(longer, resume=True, progress=False)
+    more.run()
+    rows2 = list(csv.DictReader(open(tmp_path / "run" / "log.csv")))
+    episodes = [int(r["episode"]) for r in rows2 if r["phase"] != "val"]
+    assert episodes == list(range(1, trainer.episode + 2))
+
+
+def test_a_fresh_run_refuses_to_overwrite_a_checkpoint(tmp_path):
+    cfg = load_train_config(SMOKE, {"out": str(tmp_path / "run")})
+    Trainer(cfg, progress=False).save()
+    with pytest.raises(ConfigError, match="--resume"):
+        Trainer(cfg, progress=False)
+
+
+def test_greedy_ir2_planner_is_deterministic(tmp_path):
+    from ir2swarm.eval.episode import run_episode
+    from ir2swarm.policy import save_model
+
+    torch.manual_seed(0)
+    model = save_model(tmp_path / "m.pt", PolicyNet(net_config("tiny")))
+    cfg = load_config(None, {"sim": {"n_robots": 2, "max_steps": 12, "sensor_range": 20},
+                             "planner": {"checkpoint": str(model)}})
+    a = run_episode(small_map(), "ir2", cfg, seed=5)
+    b = run_episode(small_map(), "ir2", cfg, seed=5)
+    for key in ("distance", "explored", "steps"):
+        assert a[key] == b[key]
+    assert max(a["distance"]) > 0  # it moved
