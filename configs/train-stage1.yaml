@@ -14,12 +14,12 @@ maps:
   max_steps: 196
 bc:
   teacher: pursuit        # the strongest baseline on every preset
-  episodes: 120
+  episodes: 70
   beta_start: 1.0
   beta_end: 0.2
   lr: 0.0003
   batch: 64
-  updates_per_episode: 30
+  updates_per_episode: 16
 sac:
   episodes: 0             # stage 1 on CPU: imitation only; SAC fine-tunes in stage 2
   init_log_alpha: -2.0

@@ -19,7 +19,7 @@ bc:
   beta_end: 0.0
   lr: 0.0002
   batch: 64
-  updates_per_episode: 30
+  updates_per_episode: 16
 sac:
   episodes: 400
   init_log_alpha: -6.0    # authors' stage-2 figure

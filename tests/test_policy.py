@@ -7,7 +7,7 @@ import pytest
 import torch
 
 from ir2swarm.policy import GraphInput, ModelError, PolicyNet, TwinCritic, collate, load_model, net_config, save_model
-from ir2swarm.policy.network import masked_distribution
+from ir2swarm.policy.network import attention_bias, masked_distribution
 
 
 def random_graph(rng: np.random.Generator, n: int, k: int = 30, degree: int = 4) -> GraphInput:
@@ -46,10 +46,10 @@ def test_encoder_attends_only_along_graph_edges():
     j = int(np.flatnonzero(~adj[i])[0])  # a node i cannot see
     with torch.no_grad():
         h = trunk.embed(b["features"])
-        out = trunk.encoder[0](h, b["adj"])
+        out = trunk.encoder[0](h, attention_bias(b["adj"]))
         b2 = {k: v.clone() for k, v in b.items()}
         b2["features"][0, j] += 5.0
-        out2 = trunk.encoder[0](trunk.embed(b2["features"]), b2["adj"])
+        out2 = trunk.encoder[0](trunk.embed(b2["features"]), attention_bias(b2["adj"]))
     assert torch.allclose(out[0, i], out2[0, i], atol=1e-6)  # unchanged: j is not i's neighbour
     assert not torch.allclose(out[0, j], out2[0, j])
 
