@@ -22,7 +22,7 @@ import numpy as np
 import torch
 
 from ir2swarm.graph import CombinedGraph
-from ir2swarm.observation import Observation, ObservationParams, build_observation
+from ir2swarm.observation import Observation, ObservationParams
 from ir2swarm.planners.base import Decision, RobotView, check_params
 from ir2swarm.planners.common import MOTION_DEFAULTS, GraphPlanner
 from ir2swarm.policy import GraphInput, collate, from_observation, load_model
@@ -44,6 +44,7 @@ class Prepared:
 
 class IR2Planner(GraphPlanner):
     name = "ir2"
+    graph_uses_believed = True  # the graph's teammate nodes follow the same poses the observation marks
 
     def __init__(self, *args, policy=None, **kwargs):
         super().__init__(*args, **kwargs)
@@ -62,14 +63,19 @@ class IR2Planner(GraphPlanner):
         return self._policy
 
     # -- one decision in two halves ----------------------------------------------------------------
-    def prepare(self, view: RobotView) -> Prepared | None:
-        g = self.refresh(view)
+    def prepare(self, view: RobotView, source: GraphPlanner | None = None) -> Prepared | None:
+        """Observation of this decision. `source`: a teacher planner of the same robot that has just
+        decided on this view; its graph (built the same way) is read instead of keeping a second one."""
+        keeper = source or self
+        if source is None:
+            g = self.refresh(view)
+            if len(g) and not (g.utility > 0).any() and view.belief.frontier.any() and self.bridge_to_frontier(view):
+                g = self.graph.combined
+        else:
+            g = source.graph.combined
         if len(g) == 0:
             return None
-        if not (g.utility > 0).any() and view.belief.frontier.any() and self.bridge_to_frontier(view):
-            g = self.graph.combined
-        obs = build_observation(g, view.position, view.teammates, view.belief.free_cells, self.visited_ids(),
-                                self.obs_params, map_surplus=self.knobs["map_surplus"])
+        obs = keeper.observation(view, self.obs_params, map_surplus=self.knobs["map_surplus"])
         self.last = Prepared(g, obs, from_observation(obs))
         return self.last
 

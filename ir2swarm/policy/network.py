@@ -113,13 +113,20 @@ class DecoderLayer(nn.Module):
 
     def __init__(self, cfg: NetConfig):
         super().__init__()
+        self.heads, self.head_dim = cfg.heads, cfg.dim // cfg.heads
         self.norm_q, self.norm_kv, self.norm_ff = nn.LayerNorm(cfg.dim), nn.LayerNorm(cfg.dim), nn.LayerNorm(cfg.dim)
-        self.attn = nn.MultiheadAttention(cfg.dim, cfg.heads, batch_first=True)
+        self.q = nn.Linear(cfg.dim, cfg.dim)
+        self.kv = nn.Linear(cfg.dim, 2 * cfg.dim)
+        self.out = nn.Linear(cfg.dim, cfg.dim)
         self.ff = FeedForward(cfg.dim, cfg.ff_dim)
 
-    def forward(self, q, enc, node_mask):
-        kv = self.norm_kv(enc)
-        q = q + self.attn(self.norm_q(q), kv, kv, key_padding_mask=~node_mask, need_weights=False)[0]
+    def forward(self, q, enc, node_bias):
+        """q [B, 1, d]; enc [B, N, d]; node_bias float [B, 1, 1, N] (0 on real nodes, -inf on padding)."""
+        b, n, d = enc.shape
+        k, v = self.kv(self.norm_kv(enc)).view(b, n, 2, self.heads, self.head_dim).permute(2, 0, 3, 1, 4)
+        qh = self.q(self.norm_q(q)).view(b, 1, self.heads, self.head_dim).transpose(1, 2)
+        o = F.scaled_dot_product_attention(qh, k, v, attn_mask=node_bias)  # [B, H, 1, hd]
+        q = q + self.out(o.transpose(1, 2).reshape(b, 1, d))
         return q + self.ff(self.norm_ff(q))
 
 
@@ -144,8 +151,9 @@ class GraphTrunk(nn.Module):
         rows = torch.arange(h.shape[0], device=h.device)
         h_c = h[rows, batch["current"]][:, None]  # [B, 1, d]
         q = h_c
+        node_bias = attention_bias(batch["node_mask"][:, None])  # [B, 1, 1, N]
         for layer in self.decoder:
-            q = layer(q, h, batch["node_mask"])
+            q = layer(q, h, node_bias)
         h_hat = self.project(torch.cat([q, h_c], dim=-1))[:, 0]  # [B, d]
         h_slots = torch.gather(h, 1, batch["slots"][..., None].expand(-1, -1, h.shape[-1]))  # [B, K, d]
         return h_hat, h_slots

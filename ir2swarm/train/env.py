@@ -58,6 +58,10 @@ class SwarmEnv:
         if self.teacher_name:
             self.teachers = [make_planner(self.teacher_name, i, n, gt.shape, cfg.planner, np.random.default_rng(seqs[n + i]),
                                           graph=cfg.graph) for i in range(n)]
+            for t in self.teachers:
+                # the students read their teacher's graph (one graph per robot, not two), so it is
+                # built from the same believed teammate poses as an ir2 planner's own
+                t.graph_uses_believed = True
         self.pool = self.students[0].graph.params.frontier_pool
         self.frontier = pooled_frontier([r.belief.grid for r in self.sim.robots], self.pool)
         return self.observe()
@@ -68,17 +72,21 @@ class SwarmEnv:
 
     def observe(self) -> list[Prepared | None]:
         """Swap graphs over live links, then build every robot's observation (and teacher labels)."""
-        exchange(self.students, self.info)
         self.views = views(self.sim, self.info)
-        self.prepared = [s.prepare(v) for s, v in zip(self.students, self.views)]
         self.teacher_decisions: list[Decision] = []
         self.labels: list[int] = []
-        if self.teachers:
-            exchange(self.teachers, self.info)
-            for t, v, prep in zip(self.teachers, self.views, self.prepared):
-                d = t.decide(v)
-                self.teacher_decisions.append(d)
-                self.labels.append(teacher_slot(t, d, prep))
+        if not self.teachers:
+            exchange(self.students, self.info)
+            self.prepared = [s.prepare(v) for s, v in zip(self.students, self.views)]
+            return self.prepared
+        exchange(self.teachers, self.info)
+        self.prepared = []
+        for s, t, v in zip(self.students, self.teachers, self.views):
+            d = t.decide(v)
+            prep = s.prepare(v, source=t)
+            self.prepared.append(prep)
+            self.teacher_decisions.append(d)
+            self.labels.append(teacher_slot(t, d, prep))
         return self.prepared
 
     def step(self, slots: list[int], use_teacher: list[bool] | None = None) -> StepResult:
