@@ -23,6 +23,8 @@ def _overrides(args: argparse.Namespace) -> dict:
     if args.maps is not None or args.kind is not None:
         sections["eval"]["maps"] = args.maps
         sections["eval"]["kind"] = args.kind
+    if getattr(args, "checkpoint", None):
+        sections["planners"] = {"ir2": {"checkpoint": args.checkpoint}}
     return {k: v for k, v in sections.items() if v}
 
 
@@ -69,6 +71,7 @@ def register(subparsers) -> None:
     ev.add_argument("--seed", type=int)
     ev.add_argument("--workers", type=int)
     ev.add_argument("--config", metavar="YAML", help="preset, e.g. configs/paper-hybrid.yaml; flags override it")
+    ev.add_argument("--checkpoint", metavar="FILE", help="model for --planner ir2 (default: models/ir2.pt)")
     ev.add_argument("--json", metavar="OUT.json")
     ev.add_argument("--label", help="name of this run in comparison tables")
     ev.add_argument("--no-progress", action="store_true")

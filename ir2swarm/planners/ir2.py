@@ -30,7 +30,7 @@ from ir2swarm.policy import GraphInput, collate, from_observation, load_model
 DEFAULTS = {
     **MOTION_DEFAULTS,
     "checkpoint": "",  # model file; "" = $IR2SWARM_MODEL or models/ir2.pt
-    "map_surplus": True,  # False: the ablation (feature zeroed; train it the same way)
+    "map_surplus": "model",  # "model": as the model was trained (its meta); "on" / "off" (the ablation)
     "sample": False,  # sample the action (training) instead of taking the most likely one
 }
 
@@ -50,17 +50,29 @@ class IR2Planner(GraphPlanner):
         super().__init__(*args, **kwargs)
         self.knobs = check_params(self.name, self.params, DEFAULTS)
         self.obs_params = ObservationParams()
+        if self.knobs["map_surplus"] not in ("model", "on", "off"):
+            from ir2swarm.config import ConfigError
+
+            raise ConfigError(f"planner.map_surplus: expected model, on or off, got {self.knobs['map_surplus']!r}")
         self._policy = policy  # injected by training; else loaded lazily from the model file
+        self.model_meta: dict = {}
         self.last: Prepared | None = None
         self.last_slot: int | None = None
 
     @property
     def policy(self):
         if self._policy is None:
-            self._policy, _ = load_model(self.knobs["checkpoint"] or None)
-            if torch.get_num_threads() > 1 and not torch.jit.is_scripting():
+            self._policy, self.model_meta = load_model(self.knobs["checkpoint"] or None)
+            if torch.get_num_threads() > 1:
                 torch.set_num_threads(1)  # one robot, one core: batch-1 forwards gain nothing from threads
         return self._policy
+
+    @property
+    def map_surplus(self) -> bool:
+        if self.knobs["map_surplus"] == "model":
+            self.policy  # loads the model file, and with it the meta that says how it was trained
+            return bool(self.model_meta.get("map_surplus", True))
+        return self.knobs["map_surplus"] == "on"
 
     # -- one decision in two halves ----------------------------------------------------------------
     def prepare(self, view: RobotView, source: GraphPlanner | None = None) -> Prepared | None:
@@ -75,7 +87,7 @@ class IR2Planner(GraphPlanner):
             g = source.graph.combined
         if len(g) == 0:
             return None
-        obs = keeper.observation(view, self.obs_params, map_surplus=self.knobs["map_surplus"])
+        obs = keeper.observation(view, self.obs_params, map_surplus=self.map_surplus)
         self.last = Prepared(g, obs, from_observation(obs))
         return self.last
 

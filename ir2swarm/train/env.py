@@ -14,7 +14,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ir2swarm.config import Config
+from ir2swarm.config import Config, planner_params
 from ir2swarm.eval.episode import exchange, views
 from ir2swarm.maps import GroundTruth
 from ir2swarm.planners import make_planner
@@ -50,13 +50,13 @@ class SwarmEnv:
         self.info = self.sim.reset(gt, n_robots=n_robots, seed=seed)
         n = len(self.sim.robots)
         seqs = np.random.SeedSequence(seed).spawn(2 * n)
-        params = {**cfg.planner, "map_surplus": self.map_surplus}
+        params = {**planner_params(cfg, "ir2"), "map_surplus": "on" if self.map_surplus else "off"}
         self.students: list[IR2Planner] = [
             IR2Planner(i, n, gt.shape, params, np.random.default_rng(seqs[i]), graph=cfg.graph, policy=self.policy)
             for i in range(n)]
         self.teachers: list[Planner] = []
         if self.teacher_name:
-            self.teachers = [make_planner(self.teacher_name, i, n, gt.shape, cfg.planner, np.random.default_rng(seqs[n + i]),
+            self.teachers = [make_planner(self.teacher_name, i, n, gt.shape, planner_params(cfg, self.teacher_name), np.random.default_rng(seqs[n + i]),
                                           graph=cfg.graph) for i in range(n)]
             for t in self.teachers:
                 # the students read their teacher's graph (one graph per robot, not two), so it is
