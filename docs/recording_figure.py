@@ -43,7 +43,8 @@ def surplus_layer(planner, view):
     return path
 
 
-def record_run(out: Path, *, kind="hybrid", seed=0, robots=4, ticks=120, every=5, run_id="demo") -> dict:
+def record_run(out: Path, *, kind="hybrid", seed=0, robots=4, ticks=120, every=5, graph_every=5,
+               run_id="demo") -> dict:
     cfg = Config()
     cfg.sim.n_robots = robots
     gt = generate(kind, seed)
@@ -53,11 +54,12 @@ def record_run(out: Path, *, kind="hybrid", seed=0, robots=4, ticks=120, every=5
     planners = [make_planner("nearest", i, robots, gt.shape, cfg.planner, rngs[i], graph=cfg.graph)
                 for i in range(robots)]
     files = [out / "world.rrd"] + [out / f"robot-{i}.rrd" for i in range(robots)]
-    world = Recorder(run_id, "world", files[0], every=every)
-    bots = [Recorder(run_id, f"robot-{i}", files[i + 1], every=every) for i in range(robots)]
+    world = Recorder(run_id, "world", files[0], every=every, graph_every=graph_every)
+    bots = [Recorder(run_id, f"robot-{i}", files[i + 1], every=every, graph_every=graph_every)
+            for i in range(robots)]
     send_default_blueprint(world, robots)
     world.ground_truth(gt)
-    log_s, tick = 0.0, 0
+    log_s, tick = [], 0
     while not (info.done or info.truncated) and tick < ticks:
         exchange(planners, info)
         decided = [(p.decide(v), v) for p, v in zip(planners, views(sim, info))]
@@ -77,7 +79,7 @@ def record_run(out: Path, *, kind="hybrid", seed=0, robots=4, ticks=120, every=5
                         bytes_sent=float(info.bytes_sent) / robots)
         if tick % 20 == 0:
             world.text(f"tick {tick}: explored {min(info.explored):.0%} (least robot)")
-        log_s += time.perf_counter() - t0
+        log_s.append(time.perf_counter() - t0)
         info = sim.step([d.target for d, _ in decided], [d.intent for d, _ in decided])
         tick += 1
     world.text(f"finished after {tick} ticks", level="INFO")
@@ -87,30 +89,31 @@ def record_run(out: Path, *, kind="hybrid", seed=0, robots=4, ticks=120, every=5
     close_s = time.perf_counter() - t0
     merged = merge_recordings(files, out / "recording.rrd")
     verify_recording(merged)
-    return {"ticks": tick, "log_ms_per_tick": 1e3 * log_s / max(tick, 1), "close_s": close_s,
+    return {"ticks": tick, "log_ms_per_tick": 1e3 * float(np.median(log_s)), "close_s": close_s,
             "files_bytes": sum(f.stat().st_size for f in files), "merged_bytes": merged.stat().st_size,
             "merged": merged, "gt": gt}
 
 
 # -- reading the recording back -------------------------------------------------------------------
 def latest(path: Path, tick: int) -> dict[str, dict]:
-    """Entity -> {component column: value} as of `tick` (static rows count as tick -inf)."""
+    """Entity -> {component: value} as of `tick`, each component's newest row at or before it (static
+    rows, such as the style logged once, count as older than any tick)."""
     from rerun.chunk import RrdReader
 
-    best: dict[str, tuple[float, dict]] = {}
+    best: dict[str, dict[str, tuple[float, object]]] = {}
     for chunk in RrdReader(path).stream():
         rb = chunk.to_record_batch()
-        batch = {name: rb.column(name).to_pylist() for name in rb.schema.names if name != "log_time"}
-        ticks = batch.get("tick", [None] * chunk.num_rows)
-        for row in range(chunk.num_rows):
-            t = -np.inf if ticks[row] is None else ticks[row]
+        columns = {name: rb.column(name).to_pylist() for name in rb.schema.names if ":" in name}
+        ticks = rb.column("tick").to_pylist() if "tick" in rb.schema.names else [None] * chunk.num_rows
+        entity = best.setdefault(chunk.entity_path.lstrip("/"), {})
+        for row, t in enumerate(ticks):
+            t = -np.inf if t is None else t
             if t > tick:
                 continue
-            entry = best.setdefault(chunk.entity_path, (-np.inf, {}))
-            if t >= entry[0]:
-                values = {k: v[row] for k, v in batch.items() if ":" in k and v[row] is not None}
-                best[chunk.entity_path] = (t, {**entry[1], **values} if t == entry[0] else {**values})
-    return {k: v for k, (_, v) in best.items()}
+            for name, values in columns.items():
+                if values[row] is not None and t >= entity.get(name, (-np.inf - 1, None))[0]:
+                    entity[name] = (t, values[row])
+    return {e: {k: v for k, (_, v) in comps.items()} for e, comps in best.items()}
 
 
 def image_of(entry: dict) -> np.ndarray:
@@ -148,29 +151,33 @@ def draw(path: Path, tick: int, png: Path, robots: int) -> None:
             ax.scatter(xy[:, 0], xy[:, 1], s=s, color="#%06x" % (colours[0] >> 8), zorder=z, linewidths=0)
 
     height, width = image_of(data["world/map"]).shape
-    fig, axes = plt.subplots(1, 1 + robots, figsize=(3.2 * (1 + robots), 3.5), dpi=80)
-    ax = axes[0]
-    ax.imshow(image_of(data["world/map"]), cmap=cmap, vmin=0, vmax=2, extent=None, origin="upper")
-    strips(ax, "world/links", lw=1.6, z=4)
+    cols = (robots + 1) // 2
+    fig = plt.figure(figsize=(3.2 * (2 + cols), 6.6), dpi=80)
+    grid = fig.add_gridspec(2, 2 + cols)
+    ax = fig.add_subplot(grid[:, :2])
+    axes = [ax]
+    ax.imshow(image_of(data["world/map"]), cmap=cmap, vmin=0, vmax=2)
+    strips(ax, "world/links", lw=2.2, z=4)
     for r in range(robots):
-        strips(ax, f"world/robots/{r}/trajectory", lw=0.9, z=3)
-        points(ax, f"world/robots/{r}/pose", s=22, z=5)
-    ax.set_title("world: ground truth, links, paths", fontsize=9)
+        strips(ax, f"world/robots/{r}/trajectory", lw=1.2, z=3)
+        points(ax, f"world/robots/{r}/pose", s=40, z=5)
+    ax.set_title("world: ground truth, links (red weak .. green strong), trajectories", fontsize=9)
     for r in range(robots):
-        ax = axes[1 + r]
+        ax = fig.add_subplot(grid[r % 2, 2 + r // 2])
+        axes.append(ax)
         ax.imshow(image_of(data[f"robots/{r}/belief"]), cmap=cmap, vmin=0, vmax=2)
-        strips(ax, f"robots/{r}/graph/edges", lw=0.4, z=2)
+        strips(ax, f"robots/{r}/graph/edges", lw=0.3, z=2)
         points(ax, f"robots/{r}/graph/nodes", s=3, z=3)
         strips(ax, f"robots/{r}/surplus", lw=1.4, z=4)
-        strips(ax, f"robots/{r}/route", lw=1.6, z=5)
+        strips(ax, f"robots/{r}/route", lw=1.8, z=5)
         points(ax, f"world/robots/{r}/pose", s=22, z=6)
-        ax.set_title(f"robot {r}: belief, graph, route", fontsize=9)
+        ax.set_title(f"robot {r}: belief, graph, route, surplus path", fontsize=8)
     for ax in axes:
         ax.set_xticks([])
         ax.set_yticks([])
         ax.set_xlim(0, width)
         ax.set_ylim(height, 0)
-    fig.suptitle(f"{path.name} at tick {tick} (drawn with matplotlib from the recording's data)", fontsize=9)
+    fig.suptitle(f"{path.name} at tick {tick} (drawn with matplotlib from the recording's data)", fontsize=10)
     fig.tight_layout()
     fig.savefig(png, dpi=80)
     plt.close(fig)
@@ -184,12 +191,22 @@ def main() -> None:
     ap.add_argument("--robots", type=int, default=4)
     ap.add_argument("--ticks", type=int, default=120)
     ap.add_argument("--every", type=int, default=5)
+    ap.add_argument("--graph-every", type=int, default=5)
     ap.add_argument("--png", type=Path)
     ap.add_argument("--png-tick", type=int, help="tick to draw (default: the last)")
+    ap.add_argument("--draw-only", action="store_true", help="draw OUT/recording.rrd as it is, record nothing")
     a = ap.parse_args()
-    res = record_run(a.out, kind=a.kind, seed=a.seed, robots=a.robots, ticks=a.ticks, every=a.every)
-    print(f"{res['ticks']} ticks, every={a.every}: logging {res['log_ms_per_tick']:.2f} ms/tick (all recorders), "
-          f"close {res['close_s']:.2f} s, files {res['files_bytes'] / 1e6:.2f} MB, merged {res['merged_bytes'] / 1e6:.2f} MB")
+    if a.draw_only:
+        if a.png is None:
+            ap.error("--draw-only needs --png")
+        draw(a.out / "recording.rrd", a.png_tick if a.png_tick is not None else 10**9, a.png, a.robots)
+        return
+    res = record_run(a.out, kind=a.kind, seed=a.seed, robots=a.robots, ticks=a.ticks, every=a.every,
+                     graph_every=a.graph_every)
+    print(f"{res['ticks']} ticks, every={a.every}, graph_every={a.graph_every}: "
+          f"logging {res['log_ms_per_tick']:.2f} ms/tick (median, all recorders), "
+          f"close {res['close_s']:.2f} s, files {res['files_bytes'] / 1e6:.2f} MB, "
+          f"merged {res['merged_bytes'] / 1e6:.2f} MB")
     if a.png:
         draw(res["merged"], a.png_tick if a.png_tick is not None else res["ticks"] - 1, a.png, a.robots)
         print(f"wrote {a.png} ({a.png.stat().st_size / 1e3:.0f} KB)")

@@ -21,14 +21,26 @@ land on the image pixel of that cell):
 Everything time-varying sits on the `tick` sequence timeline. One static AnnotationContext at the
 root names the belief classes (unknown / free / occupied) for every image.
 
-Size and cost (measured by `python -m ir2swarm.recording` on this 2-core machine: a generated 500x500
-hybrid map, 4 robots, the nearest planner, 120 ticks, beliefs + graphs + routes + trajectories +
-links + 3 scalars per robot per tick): logging every belief on every tick (every=1) writes 7.9 MB and
-costs 3.2 ms per tick for all four robots in the caller; at most every 5 ticks (the default) 2.0 MB
-and 1.3 ms per tick. A belief image compresses to ~15 KB in the file (raw 250 KB), and the graph
-(~200 nodes / ~400 edges per robot) costs ~0.15 ms to log. So beliefs are logged only when they
-changed and at most every `every` ticks (the last pending one is written on close), the rest every
-tick. A missing viewer costs a few seconds at set-up and close (gRPC retries), never a crash.
+Size and cost, measured with `python docs/recording_figure.py --out /tmp/rec --ticks 196 --every E
+--graph-every G` (a generated 500x500 hybrid map, 4 robots, the nearest planner, done after 84 ticks;
+per tick: links, 4 trajectories, 4 beliefs, graphs of ~200 nodes / ~2000 edges, routes, surplus
+paths, 3 scalars each; one world + four robot recorders; Rerun compresses chunks with LZ4):
+
+    every=1, graph_every=1   10.6 MB merged      a belief image: 250 KB raw, ~5 KB stored
+    every=5, graph_every=1    9.4 MB             a graph: ~24 KB stored (float32 segment ends)
+    every=5, graph_every=5    4.3-4.8 MB         the default: ~55 KB per tick for the whole team
+
+(sizes vary ~10% between identical runs: how Rerun batches rows into chunks depends on timing)
+
+So the graphs, not the beliefs, are the bulk; both are logged only when they changed and at most
+every `every` / `graph_every` ticks (the newest held-back one is written on close, so the last
+state is always there); poses, routes, links, scalars and text every tick. Logging costs ~1.2 ms
+per robot per tick in the caller (graph 0.5, trajectory 0.25, scalars 0.2, surplus / route 0.15
+each; a belief 0.03 ms: Rerun compresses in its own thread), ~5 ms for all five recorders in one
+process with the machine's two cores otherwise half busy. Per-entity styles (colours, radii, draw
+order) are logged once as static data, and line strips are built as Arrow arrays directly: Rerun's
+own conversion of a 2000-edge graph walks the edges in Python (~1 ms). A live sink with no viewer
+listening delays set-up and close by a few seconds (gRPC retries), never a crash.
 
 A recording failure (unwritable file, bad data, a sink error) is logged once through `logging` and
 disables that Recorder: logging must never stop a robot from exploring.
@@ -109,8 +121,8 @@ class Recorder:
     """
 
     def __init__(self, run_id: str, role: str, path: str | Path | None, *, live: bool = False,
-                 application_id: str = "ir2swarm", every: int = 5, graph_every: int = 1, live_url: str | None = None,
-                 dbm_range: tuple[float, float] = (-70.0, -20.0)):
+                 application_id: str = "ir2swarm", every: int = 5, graph_every: int = 5,
+                 live_url: str | None = None, dbm_range: tuple[float, float] = (-70.0, -20.0)):
         for name, value in (("every", every), ("graph_every", graph_every)):
             if int(value) < 1:
                 raise ValueError(f"{name} must be >= 1, got {value!r}")

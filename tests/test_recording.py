@@ -4,6 +4,7 @@ import logging
 import os
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import numpy as np
@@ -108,8 +109,13 @@ def test_two_processes_merge_into_one_verified_recording(tmp_path):
                                   seen["beliefs"][-1])
     assert (seen["beliefs"][-1] != UNKNOWN).sum() > (seen["beliefs"][0] != UNKNOWN).sum()  # it did explore
 
+    # Graphs: at most every 5 ticks (the default), the held-back one on close.
+    graph_ticks = sorted(r["tick"] for r in rows["/robots/0/graph/edges"] if r.get("LineStrips2D:strips") is not None)
+    assert graph_ticks[0] == 0 and graph_ticks[-1] == 5 and len(graph_ticks) == 2, graph_ticks
+
     # Scalars on the tick timeline, one per tick; text logs keep their level.
-    assert sorted(r["tick"] for r in rows["/metrics/explored/0"] if r.get("Scalars:scalars") is not None) == list(range(6))
+    scalar_ticks = sorted(r["tick"] for r in rows["/metrics/explored/0"] if r.get("Scalars:scalars") is not None)
+    assert scalar_ticks == list(range(6))
     assert [r["TextLog:level"] for r in rows["/logs/robot-0"]] == [["INFO"]] * 6
 
 
@@ -170,7 +176,46 @@ def test_view_command(tmp_path, monkeypatch, capsys):
 
     launched = []
     monkeypatch.setenv("DISPLAY", ":99")
-    monkeypatch.setattr(subprocess, "run", lambda cmd, **kw: launched.append(cmd) or subprocess.CompletedProcess(cmd, 0))
+    monkeypatch.setattr(subprocess, "run",
+                        lambda cmd, **kw: launched.append(cmd) or subprocess.CompletedProcess(cmd, 0))
     assert cli_main(["view", str(tmp_path)]) == 0
     assert launched and Path(launched[0][0]).name == "rerun" and launched[0][1] == str(tmp_path / "recording.rrd")
     assert os.environ["DISPLAY"] == ":99"
+
+
+CRASHING_ROBOT = """
+import sys, time
+import numpy as np
+from ir2swarm.recording import Recorder
+rec = Recorder(sys.argv[1], "robot-1", sys.argv[2], every=1)
+grid = np.zeros((50, 50), np.uint8)
+for tick in range(100000):
+    rec.set_tick(tick)
+    grid[tick % 50, :] = 1
+    rec.robot_belief(1, grid)
+    rec.scalars(1, explored=float(tick))
+    time.sleep(0.005)
+"""
+
+
+def test_a_killed_process_still_merges(tmp_path):
+    """launch merges whatever the processes left: a robot killed mid-run leaves a file without a footer."""
+    crashed = tmp_path / "robot-1.rrd"
+    child = subprocess.Popen([sys.executable, "-c", CRASHING_ROBOT, RUN, str(crashed)])
+    try:
+        deadline = time.monotonic() + 60
+        while not (crashed.exists() and crashed.stat().st_size > 20_000):
+            assert child.poll() is None, "the recording child exited early"
+            assert time.monotonic() < deadline, "the child wrote nothing in 60 s"
+            time.sleep(0.05)
+    finally:
+        child.kill()
+        child.wait(10)
+    with Recorder(RUN, "world", tmp_path / "world.rrd") as world:
+        world.set_tick(0)
+        world.text("world was fine")
+    merged = merge_recordings([tmp_path / "world.rrd", crashed], tmp_path / "recording.rrd")
+    verify_recording(merged)
+    rows = _rows_by_entity(merged)
+    assert {"/logs/world", "/robots/1/belief", "/metrics/explored/1"} <= set(rows)
+    assert len(rows["/metrics/explored/1"]) > 5
