@@ -68,6 +68,7 @@ class Broker:
         self.session = session
         self.inbox = inbox = Inbox(session, [keys.tx("*"), keys.links, keys.control], log=self.log)
         token = session.liveliness().declare_token(keys.token(ROLE, 0))
+        process.log_up(ROLE)
         try:
             while not process.stop_requested() and self.stop_reason is None:
                 for key, msg in inbox.poll(0.05):

@@ -130,7 +130,8 @@ def _default(obj: Any) -> Any:
 
 
 def _pack_array(arr: np.ndarray) -> bytes:
-    arr = np.ascontiguousarray(arr)
+    if not arr.flags.c_contiguous:
+        arr = arr.copy(order="C")  # (not ascontiguousarray: it turns 0-d arrays into 1-d)
     if arr.dtype.str not in _DTYPES:
         raise TypeError(f"cannot send an array of dtype {arr.dtype}")
     raw = arr.tobytes()

@@ -93,6 +93,7 @@ class Agent:
         self.pub_tx = publisher(session, keys.tx(self.id))
         self.pub_decision = publisher(session, keys.decision(self.id))
         token = session.liveliness().declare_token(keys.token(ROLE, self.id))  # after the subscribers
+        process.log_up(self.name)
         world_seen = False
         lv = session.liveliness().declare_subscriber(keys.token("world", 0), zenoh.handlers.FifoChannel(16),
                                                      history=True)
@@ -119,7 +120,7 @@ class Agent:
             if msg.tick > self.obs_tick:
                 self.on_obs(msg)
         elif msg.kind == "share" and key == self.keys.rx(self.id) and msg.body["dst"] == self.id:
-            if msg.sender_id != self.id and msg.tick >= self.obs_tick - 1:
+            if msg.sender_id != self.id:
                 self.shares.setdefault(msg.tick, []).append(msg)
                 if not self.lockstep:
                     self.finish_tick()
@@ -181,11 +182,9 @@ class Agent:
         t = self.obs_tick
         if t <= self.decided_tick or self.belief is None:
             return
-        arrived = sorted(self.shares.pop(t, []), key=lambda m: m.sender_id)
-        if not self.lockstep:  # free-running: whatever came since the last decision counts
-            for old in [k for k in self.shares if k < t]:
-                arrived += self.shares.pop(old)
-            arrived.sort(key=lambda m: (m.sender_id, m.seq))
+        # this tick's shares, and older ones a delayed radio handed over only now; in sender order
+        arrived = [m for k in sorted(self.shares) if k <= t for m in self.shares.pop(k)]
+        arrived.sort(key=lambda m: (m.sender_id, m.seq))
         senders = []
         for m in arrived:
             j = m.sender_id
@@ -248,7 +247,7 @@ class Agent:
     # -- resync ----------------------------------------------------------------------------------
     def request_resync(self, j: int) -> None:
         since = self.sharing.resync_from(j)
-        handler = self.session.get(f"{self.keys.resync(j)}?since={since}&from={self.id}",
+        handler = self.session.get(f"{self.keys.resync(j)}?since={since};from={self.id}",
                                    zenoh.handlers.FifoChannel(4), timeout=self.cfg.runtime.tick_timeout)
         self.queries.append((j, handler))
         self.stats["resync_requests"] += 1
@@ -265,6 +264,8 @@ class Agent:
                 continue
             if reply.ok is None:
                 self.stats["resync_refused"] += 1
+                err = reply.err.payload.to_bytes().decode(errors="replace") if reply.err is not None else "?"
+                self.log(f"robot {j} refused a resync: {err}")
                 continue
             try:
                 msg = wire.decode(reply.ok.payload.to_bytes())
@@ -287,8 +288,8 @@ class Agent:
                 return
             body = {"belief": self.sharing.reply_resync(since)}
             query.reply(query.key_expr, self.outbox.encode("resync", max(self.obs_tick, 0), body))
-        except ValueError:
-            query.reply_err(b"bad resync query")
+        except ValueError as exc:
+            query.reply_err(f"bad resync query: {exc}".encode())
         finally:
             query.drop()
 

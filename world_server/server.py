@@ -93,6 +93,7 @@ class World:
         self.pub_progress = publisher(session, keys.progress)
         pub_control = publisher(session, keys.control)
         token = session.liveliness().declare_token(keys.token(ROLE, 0))
+        process.log_up(ROLE)
         wanted = {("broker", "0")} | {("robot", str(k)) for k in range(self.n)}
         missing = wait_for_tokens(session, keys, wanted, rt.startup_timeout, process.stop_requested)
         if missing:

@@ -80,6 +80,17 @@ def log(role: str, msg: str) -> None:
     print(f"{time.strftime('%H:%M:%S')} {role}: {msg}", file=sys.stderr, flush=True)
 
 
+def log_up(role: str) -> None:
+    """One line when the process is ready (its token is up), with its start-up time."""
+    try:
+        import psutil
+
+        since = f" {time.time() - psutil.Process().create_time():.1f} s after start"
+    except Exception:
+        since = ""
+    log(role, f"up{since}")
+
+
 def write_report(out: str | None, name: str, report: dict) -> None:
     if out:
         path = Path(out) / f"{name}.json"

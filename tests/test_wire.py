@@ -1,0 +1,172 @@
+"""ir2swarm.wire: every decoder round-trips what its encoder makes, and turns any other bytes into
+one error type (WireError), never another exception."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from hypothesis.extra import numpy as hnp
+
+from ir2swarm import wire
+from ir2swarm.belief import Belief, encode_delta
+
+DTYPES = [np.bool_, np.uint8, np.int16, np.int32, np.int64, np.uint64, np.float32, np.float64]
+settings.register_profile("wire", max_examples=150, deadline=None)
+settings.load_profile("wire")
+
+arrays = st.sampled_from(DTYPES).flatmap(
+    lambda dt: hnp.arrays(dt, hnp.array_shapes(min_dims=0, max_dims=3, min_side=0, max_side=40),
+                          elements=hnp.from_dtype(np.dtype(dt), allow_nan=False)))
+scalars = st.one_of(st.none(), st.booleans(), st.integers(-2**63, 2**64 - 1), st.floats(allow_nan=False),
+                    st.text(max_size=20), st.binary(max_size=40), st.builds(np.int32, st.integers(-2**31, 2**31 - 1)),
+                    st.builds(np.float64, st.floats(allow_nan=False)))
+values = st.recursive(st.one_of(scalars, arrays), lambda inner: st.one_of(
+    st.lists(inner, max_size=5), st.lists(inner, max_size=5).map(tuple),
+    st.dictionaries(st.one_of(st.text(max_size=8), st.integers(-1000, 1000)), inner, max_size=5)), max_leaves=20)
+ints = st.integers(0, 10_000)
+xy = st.tuples(st.integers(0, 500), st.integers(0, 500))
+
+
+def same(a, b) -> bool:
+    """Equal in value and in type (tuples stay tuples, numpy stays numpy with its dtype)."""
+    if type(a) is not type(b):
+        return False
+    if isinstance(a, np.ndarray):
+        return a.dtype == b.dtype and a.shape == b.shape and np.array_equal(a, b)
+    if isinstance(a, (list, tuple)):
+        return len(a) == len(b) and all(same(x, y) for x, y in zip(a, b))
+    if isinstance(a, dict):
+        return a.keys() == b.keys() and all(same(a[k], b[k]) for k in a)
+    if isinstance(a, np.generic):
+        return a.dtype == b.dtype and a == b
+    return a == b
+
+
+@given(values)
+def test_values_round_trip_with_their_types(v):
+    assert same(wire.unpack_value(wire.pack_value(v)), v)
+
+
+def test_big_arrays_are_compressed_and_object_arrays_refused():
+    grid = np.zeros((500, 500), np.uint8)
+    assert len(wire.pack_value(grid)) < 5_000
+    with pytest.raises(wire.WireError):
+        wire.pack_value(np.array([object()], dtype=object))
+
+
+def _record():
+    return st.builds(lambda p, s, e, g: {"position": np.array(p, np.int32), "step": s, "explored_cells": e,
+                                         "intent": {"goal": list(g)}}, xy, ints, ints, xy)
+
+
+def _delta_bytes(cells: list[tuple[int, int]]) -> bytes:
+    b = Belief((30, 40))
+    if cells:
+        rows, cols = np.array(cells).T
+        b.observe(rows % 30, cols % 40, (rows + cols) % 3 == 0)
+    return encode_delta(b.delta_since(0))
+
+
+bodies = {
+    "obs": st.builds(lambda p, d, n, c, start: {
+        "pose": np.array(p, np.int32), "distance": d, "rows": np.arange(n, dtype=np.int32),
+        "cols": np.arange(n, dtype=np.int32), "occupied": np.arange(n) % 2 == 0, "connected": c,
+        "start": {"n_robots": 2, "shape": [30, 40], "starts": np.zeros((2, 2), np.int32)} if start else None},
+        xy, st.floats(0, 1e6), st.integers(0, 100), st.lists(st.integers(0, 8), max_size=4), st.booleans()),
+    "decision": st.builds(lambda t, f: {"target": t, "free_cells": f}, st.one_of(st.none(), xy), ints),
+    "links": st.integers(1, 6).flatmap(lambda n: st.builds(lambda m: {
+        "links": m, "positions": np.zeros((n, 2), np.int32), "robots": list(range(n))},
+        hnp.arrays(np.bool_, (n, n)))),
+    "progress": st.builds(lambda e, l, d: {"explored": e, "links": l, "components": 1, "n_robots": 3, "done": d},
+                          st.floats(0, 100), ints, st.booleans()),
+    "share": st.builds(lambda dst, cells, rec, graph: {
+        "dst": dst, "belief": _delta_bytes(cells), "record": rec, "teammates": {1: rec},
+        "graph": {"nodes": np.array(graph, np.int64).reshape(-1, 2), "edges": np.zeros((0, 2), np.int64)} if graph else None},
+        st.integers(0, 8), st.lists(st.tuples(ints, ints), max_size=30), _record(), st.lists(xy, max_size=5)),
+    "tick_end": st.builds(lambda n: {"sent": n}, ints),
+    "delivered": st.builds(lambda m, c: {"members": m, "count": c}, st.lists(st.integers(0, 8)), ints),
+    "stop": st.builds(lambda r, ok: {"reason": r, "success": ok}, st.text(max_size=20), st.booleans()),
+    "resync": st.builds(lambda cells: {"belief": _delta_bytes(cells)}, st.lists(st.tuples(ints, ints), max_size=30)),
+}
+
+
+def test_every_kind_has_a_strategy():
+    assert set(bodies) == set(wire.SCHEMAS)
+
+
+@pytest.mark.parametrize("kind", sorted(bodies))
+@given(data=st.data(), seq=ints, tick=ints, role=st.sampled_from(wire.ROLES), ident=st.integers(0, 99))
+def test_envelopes_round_trip(kind, data, seq, tick, role, ident):
+    body = data.draw(bodies[kind])
+    msg = wire.decode(wire.encode(f"{role}/{ident}", seq, tick, kind, body))
+    assert (msg.sender, msg.seq, msg.tick, msg.kind, msg.sender_id) == (f"{role}/{ident}", seq, tick, kind, ident)
+    assert same(msg.body, body)
+    if kind in ("share", "resync"):
+        delta = wire.belief_delta(msg.body)
+        assert delta.shape == (30, 40)
+
+
+@given(st.binary(max_size=300))
+def test_random_bytes_raise_only_wire_error(data):
+    try:
+        wire.decode(data)
+    except wire.WireError:
+        pass
+
+
+@pytest.mark.parametrize("kind", sorted(bodies))
+@given(data=st.data(), cut=st.integers(0, 10_000), flip=st.integers(0, 10_000))
+def test_damaged_envelopes_raise_only_wire_error(kind, data, cut, flip):
+    raw = bytearray(wire.encode("robot/1", 1, 1, kind, data.draw(bodies[kind])))
+    raw[flip % len(raw)] ^= 0xFF
+    for damaged in (bytes(raw), bytes(raw[: cut % len(raw)])):
+        try:
+            msg = wire.decode(damaged)
+            if kind in ("share", "resync"):
+                wire.belief_delta(msg.body)
+        except wire.WireError:
+            pass
+
+
+@pytest.mark.parametrize("envelope", [
+    {"v": 2, "from": "robot/0", "seq": 1, "tick": 0, "kind": "tick_end", "body": {"sent": 0}},  # future schema
+    {"v": 1, "from": "robot/x", "seq": 1, "tick": 0, "kind": "tick_end", "body": {"sent": 0}},  # bad id
+    {"v": 1, "from": "pilot/0", "seq": 1, "tick": 0, "kind": "tick_end", "body": {"sent": 0}},  # bad role
+    {"v": 1, "from": "robot/0", "seq": -1, "tick": 0, "kind": "tick_end", "body": {"sent": 0}},
+    {"v": 1, "from": "robot/0", "seq": 1, "tick": 0, "kind": "nope", "body": {}},
+    {"v": 1, "from": "robot/0", "seq": 1, "tick": 0, "kind": "tick_end", "body": {"sent": "0"}},
+    {"v": 1, "from": "robot/0", "seq": 1, "tick": 0, "kind": "tick_end", "body": {"sent": 0, "extra": 1}},
+    {"v": 1, "from": "robot/0", "seq": 1, "tick": 0, "kind": "decision", "body": {"target": [1], "free_cells": 0}},
+])
+def test_schema_violations_are_wire_errors(envelope):
+    with pytest.raises(wire.WireError):
+        wire.decode(wire.pack_value(envelope))
+
+
+def test_bad_belief_delta_is_a_wire_error():
+    msg = wire.decode(wire.encode("robot/0", 1, 0, "resync", {"belief": b"\x93garbage"}))
+    with pytest.raises(wire.WireError):
+        wire.belief_delta(msg.body)
+
+
+def test_deduper_drops_repeats_per_sender():
+    d = wire.Deduper(window=4)
+    msgs = [wire.decode(wire.encode(f"robot/{s}", q, 0, "tick_end", {"sent": 0})) for s, q in
+            [(0, 1), (0, 2), (1, 1), (0, 1), (1, 1), (0, 3)]]
+    assert [d.fresh(m) for m in msgs] == [True, True, True, False, False, True]
+    for q in range(4, 30):  # beyond the window, old numbers still count as seen
+        d.fresh(wire.decode(wire.encode("robot/0", q, 0, "tick_end", {"sent": 0})))
+    assert not d.fresh(msgs[0])
+
+
+def test_key_space():
+    keys = wire.Keys("run-1")
+    assert keys.tx(3) == "ir2/run-1/radio/tx/3" and keys.rx(3) == "ir2/run-1/radio/rx/3"
+    assert wire.parse_token(keys.token("robot", 3)) == ("robot", "3")
+    assert not keys.token("robot", 3).startswith(keys.base)  # liveliness under its own prefix
+    with pytest.raises(ValueError):
+        wire.Keys("a/b")
+    with pytest.raises(ValueError):
+        wire.Keys("*")
