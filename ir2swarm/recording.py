@@ -15,7 +15,7 @@ land on the image pixel of that cell):
     robots/<id>/graph/nodes|edges   its planning graph (Points2D + LineStrips2D, not GraphNodes:
                                     graph views cannot overlay a map)
     robots/<id>/route               its committed route; robots/<id>/surplus its map-surplus path
-    metrics/<name>/<id>             per-robot scalars (explored %, distance, bytes ...)
+    metrics/<name>/<id>|team        per-robot (or team) scalars (explored %, distance, bytes ...)
     logs/<role>                     text logs of each process
 
 Everything time-varying sits on the `tick` sequence timeline. One static AnnotationContext at the
@@ -40,7 +40,8 @@ each; a belief 0.03 ms: Rerun compresses in its own thread), ~5 ms for all five 
 process with the machine's two cores otherwise half busy. Per-entity styles (colours, radii, draw
 order) are logged once as static data, and line strips are built as Arrow arrays directly: Rerun's
 own conversion of a 2000-edge graph walks the edges in Python (~1 ms). A live sink with no viewer
-listening delays set-up and close by a few seconds (gRPC retries), never a crash.
+listening delays set-up by ~5 s and close by ~6 s (gRPC retries; the file is still complete and a
+warning says so), never a crash.
 
 A recording failure (unwritable file, bad data, a sink error) is logged once through `logging` and
 disables that Recorder: logging must never stop a robot from exploring.
@@ -68,7 +69,9 @@ from ir2swarm.maps import GroundTruth
 log = logging.getLogger(__name__)
 
 TIMELINE = "tick"
-DEFAULT_METRICS = ("explored", "distance", "bytes_sent", "bytes_received")
+# One time-series tab each in the default blueprint (the runtime's names and the docs script's);
+# any other metric still shows under "all metrics".
+DEFAULT_METRICS = ("explored", "explored_cells", "explored_min", "distance", "links", "bytes_sent", "bytes_received")
 # Belief classes: one palette for the ground truth and every robot's belief.
 _CLASSES = ((UNKNOWN, "unknown", (110, 110, 125)), (FREE, "free", (236, 236, 236)),
             (OCCUPIED, "occupied", (28, 28, 28)))
@@ -282,10 +285,12 @@ class Recorder:
 
     @_guarded
     def scalars(self, robot_id: int, **values: float) -> None:
+        """Per-robot series under metrics/<name>/<id>; a negative id is the whole team (metrics/<name>/team)."""
         rid = int(robot_id)
+        who, label, colour = (str(rid), f"robot {rid}", _robot_colour(rid)) if rid >= 0 else ("team", "team", (0, 0, 0))
         for name, value in values.items():
-            entity = f"metrics/{name}/{rid}"
-            self._style(entity, lambda: rr.SeriesLines(names=[f"robot {rid}"], colors=[_robot_colour(rid)]))
+            entity = f"metrics/{name}/{who}"
+            self._style(entity, lambda: rr.SeriesLines(names=[label], colors=[colour]))
             self._rec.log(entity, rr.Scalars([float(value)]))
 
     @_guarded

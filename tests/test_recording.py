@@ -2,6 +2,7 @@
 
 import logging
 import os
+import socket
 import subprocess
 import sys
 import time
@@ -219,3 +220,45 @@ def test_a_killed_process_still_merges(tmp_path):
     rows = _rows_by_entity(merged)
     assert {"/logs/world", "/robots/1/belief", "/metrics/explored/1"} <= set(rows)
     assert len(rows["/metrics/explored/1"]) > 5
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def test_live_sink_streams_to_a_viewer_server_and_the_file(tmp_path, caplog):
+    """live=True: file and viewer at once (a headless `rerun --serve-grpc` on loopback stands in for the viewer)."""
+    from ir2swarm.recording import _rerun_cli
+
+    port = _free_port()
+    server = subprocess.Popen([_rerun_cli(), "--serve-grpc", "--bind", "127.0.0.1", "--port", str(port)],
+                              stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        deadline = time.monotonic() + 30
+        while True:
+            assert server.poll() is None, "the gRPC server exited"
+            with socket.socket() as s:
+                if s.connect_ex(("127.0.0.1", port)) == 0:
+                    break
+            assert time.monotonic() < deadline, "the gRPC server did not listen within 30 s"
+            time.sleep(0.1)
+        with caplog.at_level(logging.WARNING, logger="ir2swarm.recording"):
+            rec = Recorder(RUN, "world", tmp_path / "world.rrd", live=True,
+                           live_url=f"rerun+http://127.0.0.1:{port}/proxy")
+            for tick in range(5):
+                rec.set_tick(tick)
+                rec.text(f"tick {tick}")
+            assert rec.enabled
+            rec.close()
+        assert not caplog.messages  # no failed flush: the live sink was connected
+    finally:
+        server.terminate()
+        try:
+            server.wait(10)
+        except subprocess.TimeoutExpired:
+            server.kill()
+            server.wait(10)
+    verify_recording(tmp_path / "world.rrd")
+    assert len(_rows_by_entity(tmp_path / "world.rrd")["/logs/world"]) == 5
