@@ -6,6 +6,7 @@ made us change is set in the YAML presets, with the reason beside it.
 
 from __future__ import annotations
 
+import os
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Optional
@@ -77,7 +78,7 @@ class TrainConfig:
     init_from: Optional[str] = None  # stage 2: stage 1's checkpoint (weights only)
     out: str = "models/train/stage1"  # checkpoint.pt, log.csv, curve.png (commit them)
     seed: int = 1
-    workers: int = 1  # Ray rollout actors (0 = roll out in the driver process)
+    workers: Optional[int] = None  # Ray rollout actors; None = one per core; 0 = roll out in the driver process
     map_surplus: bool = True  # False = the ablation: feature zeroed and no r_s reward
     checkpoint_minutes: float = 3.0
     maps: MapsConfig = field(default_factory=MapsConfig)
@@ -113,6 +114,10 @@ def load_train_config(path: str | Path | None, overrides: dict | None = None) ->
         cfg.env_config()  # the nested simulator config is checked now, not an hour into training
     except ConfigError as exc:
         raise ConfigError(f"{path}: {exc}" if path else str(exc)) from None
+    if cfg.workers is None:
+        cfg.workers = os.cpu_count() or 1
+    if cfg.workers < 0:
+        raise ConfigError(f"workers: must be >= 0, got {cfg.workers}")
     lo, hi = cfg.maps.robots if len(cfg.maps.robots) == 2 else (0, -1)
     if not 1 <= lo <= hi:
         raise ConfigError(f"maps.robots: need [min, max] with 1 <= min <= max, got {cfg.maps.robots}")
