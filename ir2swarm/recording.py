@@ -101,9 +101,11 @@ def _guarded(method: Callable) -> Callable:
 
     @functools.wraps(method)
     def wrapper(self: "Recorder", *args: Any, **kwargs: Any) -> None:
-        if self._rec is None:
+        if self._rec is None:  # off: skip the lock too
             return
         with self._lock:
+            if self._rec is None:  # closed by another thread meanwhile
+                return
             try:
                 if self._tick is not None:  # time is per thread in Rerun: set it for whichever thread logs
                     self._rec.set_time(TIMELINE, sequence=self._tick)
