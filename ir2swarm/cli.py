@@ -13,6 +13,10 @@ def _bench(args: argparse.Namespace) -> int:
         from ir2swarm.bench.core import run_core_bench
 
         results = run_core_bench(args.json, seed=args.seed)
+    elif args.suite == "policy":
+        from ir2swarm.bench.policy import run_policy_bench
+
+        results = run_policy_bench(args.json, seed=args.seed, use_ray=args.ray)
     else:
         from ir2swarm.bench.plan import run_plan_bench
 
@@ -64,9 +68,10 @@ def build_parser() -> argparse.ArgumentParser:
     maps_cli.register(sub)
 
     bench = sub.add_parser("bench", help="time the hot paths against naive references in the same run")
-    bench.add_argument("suite", choices=["core", "plan"])
+    bench.add_argument("suite", choices=["core", "plan", "policy"])
     bench.add_argument("--json", metavar="FILE", help="also write the figures as JSON")
     bench.add_argument("--seed", type=int, default=0)
+    bench.add_argument("--ray", action="store_true", help="policy: also time rollouts on 1 and 2 Ray workers")
     bench.set_defaults(func=_bench)
 
     view = sub.add_parser("view", help="open a run's recording (RUN_DIR/recording.rrd) in the Rerun viewer")
