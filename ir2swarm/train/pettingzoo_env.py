@@ -48,9 +48,9 @@ from ir2swarm.train.env import StepResult, SwarmEnv
 from ir2swarm.train.reward import RewardConfig
 
 DEFAULT_MAX_NODES = 512
-"""Room for the graphs of the 1000x1000 complex maps: the global graph is sparsified once it holds
-more than 340 nodes (`GraphParams.merge_node_threshold`), plus the dense local boxes around the
-robot and its teammates."""
+"""Room for the graphs of the 1000x1000 complex maps: robot 0 peaked at 248 nodes over a whole
+paper-complex episode (`ir2swarm bench policy`), and the global graph is sparsified once it holds
+more than 340 (`GraphParams.merge_node_threshold`), plus the dense local boxes."""
 
 
 class SwarmParallelEnv(ParallelEnv):
