@@ -10,6 +10,7 @@ Key space (``<run>`` is the run id; data and liveliness live under separate pref
 * ``ir2/<run>/radio/tx/<k>``      robot k -> broker only (what it shares, addressed to a teammate)
 * ``ir2/<run>/radio/rx/<k>``      broker -> robot k only (what the radio let through)
 * ``ir2/<run>/robot/<k>/resync``  queryable of robot k: its whole belief since a version
+* ``ir2/<run>/team/<k>/<j>``      robot j -> robot k directly (hardware robots: no broker, the real radio)
 * ``ir2lv/<run>/<role>/<id>``     liveliness token of each process (role: world, broker, robot)
 
 Every message is one msgpack envelope ``{v, from, seq, tick, kind, body}``: schema version, sender
@@ -35,7 +36,7 @@ from ir2swarm.belief import BeliefDelta, DeltaError, decode_delta
 SCHEMA_VERSION = 1
 DATA_PREFIX = "ir2"
 LIVELINESS_PREFIX = "ir2lv"
-ROLES = ("world", "broker", "robot")
+ROLES = ("world", "broker", "robot", "driver")  # driver: a real robot's own stack (pose, grid; takes goals)
 MAX_MESSAGE_BYTES = 64 << 20
 _COMPRESS_FROM = 256  # bytes; smaller arrays are not worth a zlib call
 _EXT_ARRAY, _EXT_TUPLE, _EXT_SCALAR = 1, 2, 3
@@ -93,6 +94,11 @@ class Keys:
 
     def resync(self, k: int) -> str:
         return f"{self.base}/robot/{int(k)}/resync"
+
+    def team(self, dst: int | str, src: int | str) -> str:
+        """Hardware robots, no broker: `src` -> `dst` directly through the router (the real radio
+        decides what arrives); robot k subscribes to `team(k, "*")`."""
+        return f"{self.base}/team/{dst}/{src}"
 
     def token(self, role: str, ident: int | str = 0) -> str:
         if role not in ROLES:
@@ -254,6 +260,28 @@ def _start(v: Any) -> bool:
             and len(v["starts"]) == v["n_robots"])
 
 
+def _finite(v: Any) -> bool:
+    return _num(v) and bool(np.isfinite(v))
+
+
+def _text(v: Any) -> bool:
+    return isinstance(v, str) and len(v) <= 256
+
+
+def _int8_cells(v: Any) -> bool:  # a ROS OccupancyGrid's data: -1 unknown, 0..100 occupancy
+    return isinstance(v, np.ndarray) and v.dtype == np.int8 and v.ndim == 1
+
+
+# Hardware robots (robot_agent.hardware): metres in the map frame `frame`; stamp in seconds. The
+# grid is a ROS OccupancyGrid (row-major from the cell at `origin` [x, y, yaw]); NaN/inf never pass.
+_HARDWARE_SCHEMAS: dict[str, dict[str, Callable[[Any], bool]]] = {
+    "pose": {"x": _finite, "y": _finite, "yaw": _finite, "frame": _text, "stamp": _finite},
+    "grid": {"width": _int, "height": _int, "resolution": _finite, "data": _int8_cells, "frame": _text,
+             "stamp": _finite, "origin": lambda v: isinstance(v, (list, tuple)) and len(v) == 3
+             and all(_finite(x) for x in v)},
+    "goal": {"x": _finite, "y": _finite, "frame": _text, "goal_id": _int, "stamp": _finite},
+}
+
 # kind -> field -> check; every field is required (None where allowed), no others accepted
 SCHEMAS: dict[str, dict[str, Callable[[Any], bool]]] = {
     "obs": {"pose": _array(1, "iu", 2), "distance": _num, "rows": _array(1, "iu"), "cols": _array(1, "iu"),
@@ -267,6 +295,7 @@ SCHEMAS: dict[str, dict[str, Callable[[Any], bool]]] = {
     "delivered": {"members": _ints, "count": _int},
     "stop": {"reason": lambda v: isinstance(v, str), "success": lambda v: isinstance(v, bool)},
     "resync": {"belief": lambda v: isinstance(v, bytes)},
+    **_HARDWARE_SCHEMAS,
 }
 _ENVELOPE = {"v", "from", "seq", "tick", "kind", "body"}
 

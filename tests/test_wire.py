@@ -27,6 +27,7 @@ values = st.recursive(st.one_of(scalars, arrays), lambda inner: st.one_of(
     st.dictionaries(st.one_of(st.text(max_size=8), st.integers(-1000, 1000)), inner, max_size=5)), max_leaves=20)
 ints = st.integers(0, 10_000)
 xy = st.tuples(st.integers(0, 500), st.integers(0, 500))
+metres = st.floats(-1e4, 1e4)
 
 
 def same(a, b) -> bool:
@@ -89,6 +90,12 @@ bodies = {
     "delivered": st.builds(lambda m, c: {"members": m, "count": c}, st.lists(st.integers(0, 8)), ints),
     "stop": st.builds(lambda r, ok: {"reason": r, "success": ok}, st.text(max_size=20), st.booleans()),
     "resync": st.builds(lambda cells: {"belief": _delta_bytes(cells)}, st.lists(st.tuples(ints, ints), max_size=30)),
+    # hardware robots (robot_agent.hardware)
+    "pose": st.builds(lambda x, y, a: {"x": x, "y": y, "yaw": a, "frame": "map", "stamp": 1.5}, metres, metres, metres),
+    "grid": st.builds(lambda w, h, o: {"width": w, "height": h, "resolution": 0.05, "origin": [o, -o, 0.0],
+                                       "data": np.full(w * h, -1, np.int8), "frame": "map", "stamp": 2.0},
+                      st.integers(1, 30), st.integers(1, 30), metres),
+    "goal": st.builds(lambda x, y, g: {"x": x, "y": y, "frame": "map", "goal_id": g, "stamp": 0.0}, metres, metres, ints),
 }
 
 
@@ -139,6 +146,11 @@ def test_damaged_envelopes_raise_only_wire_error(kind, data, cut, flip):
     {"v": 1, "from": "robot/0", "seq": 1, "tick": 0, "kind": "tick_end", "body": {"sent": "0"}},
     {"v": 1, "from": "robot/0", "seq": 1, "tick": 0, "kind": "tick_end", "body": {"sent": 0, "extra": 1}},
     {"v": 1, "from": "robot/0", "seq": 1, "tick": 0, "kind": "decision", "body": {"target": [1], "free_cells": 0}},
+    {"v": 1, "from": "driver/0", "seq": 1, "tick": 0, "kind": "pose",  # NaN never passes
+     "body": {"x": float("nan"), "y": 0.0, "yaw": 0.0, "frame": "map", "stamp": 0.0}},
+    {"v": 1, "from": "driver/0", "seq": 1, "tick": 0, "kind": "grid",  # ROS data is int8, not uint8
+     "body": {"width": 1, "height": 1, "resolution": 0.1, "origin": [0.0, 0.0, 0.0], "data": np.zeros(1, np.uint8),
+              "frame": "map", "stamp": 0.0}},
 ])
 def test_schema_violations_are_wire_errors(envelope):
     with pytest.raises(wire.WireError):
