@@ -14,3 +14,8 @@ eval:
   seed: 0
 planner:
   split_radius: 70.0  # split moves only near frontier: maze commutes would spend the step budget
+planners:
+  preplanned:
+    # T: success on 16 generated corridor maps (eval seed 1000): T=70 44 %, 110 69 %, 150 75 %;
+    # its round trips through the maze outgrow the 196-step budget (best found, short of 95 %)
+    budget: 150

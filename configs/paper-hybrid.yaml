@@ -12,3 +12,6 @@ eval:
   kind: hybrid
   episodes: 100
   seed: 0
+planners:
+  preplanned:
+    budget: 70  # T; 100 % of 16 generated hybrid maps (eval seed 1000); see README
