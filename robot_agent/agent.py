@@ -40,6 +40,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--id", type=int, required=True, help="robot id (0 .. n-1)")
     p.add_argument("--planner", default=DEFAULT_PLANNER, help=f"one of {', '.join(sorted(REGISTRY))}")
     p.add_argument("--live", action="store_true", help="also stream the recording to a Rerun viewer")
+    p.add_argument("--realtime", action="store_true", help="decide on each observation (the world free-runs)")
     return p
 
 
@@ -49,7 +50,7 @@ def main(argv: list[str] | None = None, parent_pid: int | None = None) -> int:
 
 class Agent:
     def __init__(self, args: argparse.Namespace):
-        self.cfg = process.load_run_config(args)
+        self.cfg = process.load_run_config(args, {"runtime": {"lockstep": False}} if args.realtime else None)
         if args.planner not in REGISTRY:
             raise process.ConfigError(f"--planner: unknown planner {args.planner!r} "
                                       f"(available: {', '.join(sorted(REGISTRY))})")

@@ -241,4 +241,4 @@ def serve(args: argparse.Namespace) -> int:
             return 1
     process.write_report(args.out, ROLE, report)
     process.log(ROLE, f"finished: {report['reason']} after {report['steps']} steps")
-    return 0 if report["reason"] in ("done", "max_steps") else 1
+    return 0 if report["reason"] in ("done", "max_steps", "stopped") else 1

@@ -14,6 +14,7 @@ import argparse
 import json
 import multiprocessing as mp
 import re
+import signal
 import sys
 import time
 from pathlib import Path
@@ -95,10 +96,18 @@ class Launch:
             extra = ["--realtime"] if a.realtime is not None else []
         else:
             extra = ["--id", str(ident), "--planner", a.planner] + (["--live"] if a.view else [])
+            extra += ["--realtime"] if a.realtime is not None else []
         return common + extra
 
     def run(self) -> int:
         a, rt = self.args, self.cfg.runtime
+        # Ctrl-C / SIGTERM: a flag the loops check (the children get the terminal's SIGINT too)
+        self.interrupted = False
+
+        def interrupt(*_args) -> None:
+            self.interrupted = True
+
+        old_handlers = {sig: signal.signal(sig, interrupt) for sig in (signal.SIGINT, signal.SIGTERM)}
         router = None
         endpoint = a.connect
         if not endpoint:
@@ -117,12 +126,17 @@ class Launch:
                 self.write_processes()
                 reason = self.follow(inbox)
             else:
-                reason = "startup failed"
-            code = 0 if reason == "finished" else 1
+                reason = "interrupted" if self.interrupted else "startup failed"
+            code = 0 if reason == "finished" else 130 if reason == "interrupted" else 1
         except KeyboardInterrupt:
             reason, code = "interrupted", 130
         finally:
+            for p in self.children.values():  # ask them all to stop (the world then sends its stop)
+                if p.is_alive() and reason != "finished":
+                    p.terminate()
             self.stop_children(rt.grace)
+            for sig, handler in old_handlers.items():
+                signal.signal(sig, handler)
             wall = time.monotonic() - t_start
             try:
                 session.close()
@@ -131,7 +145,8 @@ class Launch:
         summary = build_summary(self.run_dir, self.run_id, self.children_info(), reason, wall)
         (self.run_dir / "summary.json").write_text(json.dumps(summary, indent=1))
         self.merge_recordings()
-        failed = [f"{r}-{i}: exit {p.exitcode}" for (r, i), p in self.children.items() if p.exitcode not in (0, None)]
+        failed = [f"{r}-{i}: exit {p.exitcode}" for (r, i), p in self.children.items()
+                  if p.exitcode not in (0, None) and reason != "interrupted"]
         print(f"{reason}: success={summary['success']} steps={summary['steps']} in {wall:.1f} s; "
               f"{self.run_dir / 'summary.json'}" + (f"; failed: {', '.join(failed)}" if failed else ""),
               file=sys.stderr)
@@ -172,6 +187,8 @@ class Launch:
         wanted = {(r, str(i)) for r, i in self.children}
         deadline = time.monotonic() + timeout
         while time.monotonic() < deadline:
+            if self.interrupted:
+                return False
             if (dead := self.dead_child()) is not None:
                 print(f"error: {dead} during startup (see its log in {self.run_dir})", file=sys.stderr)
                 return False
@@ -203,6 +220,8 @@ class Launch:
                         last = max(last, msg.tick)
                         b = msg.body
                         bar.set_postfix(explored=f"{b['explored']:.1f}%", links=b["links"], refresh=False)
+                if self.interrupted:
+                    return "interrupted"
                 if (dead := self.dead_child()) is not None:
                     print(f"\nerror: {dead}; stopping the run", file=sys.stderr)
                     return "process died"
