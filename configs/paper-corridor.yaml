@@ -16,6 +16,8 @@ planner:
   split_radius: 70.0  # split moves only near frontier: maze commutes would spend the step budget
 planners:
   preplanned:
-    # T: success on 16 generated corridor maps (eval seed 1000): T=70 44 %, 110 69 %, 150 75 %;
-    # its round trips through the maze outgrow the 196-step budget (best found, short of 95 %)
+    # success on 16 generated corridor maps (eval seed 1000): T=70 44 %, 110 69 %, 150 75 %
+    # (round trips through the maze outgrow the 196-step budget); T=150 with replan_on_contact
+    # (a complete meeting before the deadline starts the next agreement) 100 %; see README
     budget: 150
+    replan_on_contact: true
