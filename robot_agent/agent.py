@@ -41,10 +41,19 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--planner", default=DEFAULT_PLANNER, help=f"one of {', '.join(sorted(REGISTRY))}")
     p.add_argument("--live", action="store_true", help="also stream the recording to a Rerun viewer")
     p.add_argument("--realtime", action="store_true", help="decide on each observation (the world free-runs)")
+    p.add_argument("--hardware", action="store_true",
+                   help="run one real robot instead (no world, no broker): --connect, --config robot.yaml; "
+                        "see python -m robot_agent --hardware --help")
     return p
 
 
 def main(argv: list[str] | None = None, parent_pid: int | None = None) -> int:
+    import sys
+
+    if "--hardware" in (sys.argv[1:] if argv is None else argv):  # a real robot: robot_agent.hardware
+        from robot_agent import hardware
+
+        return hardware.main(argv, parent_pid)
     return process.run_cli(serve, build_parser(), argv, parent_pid)
 
 
