@@ -245,6 +245,23 @@ class Trainer:
         self.replay.added = data["buffers"]["replay"]["added"]
         self.val_reference = data.get("val_reference")
         self.last_val = data.get("last_val") or {}
+        self.trim_log()
+
+    def trim_log(self) -> None:
+        """Drop log rows written after the checkpoint (a run stopped between two checkpoints
+        repeats those episodes when resumed; the log must not count them twice)."""
+        path = self.out / "log.csv"
+        if not path.exists():
+            with open(path, "w", newline="") as f:
+                csv.writer(f).writerow(LOG_FIELDS)
+            return
+        with open(path, newline="") as f:
+            rows = list(csv.DictReader(f))
+        kept = [r for r in rows if int(r["episode"]) <= self.episode]
+        with open(path, "w", newline="") as f:
+            w = csv.DictWriter(f, LOG_FIELDS, extrasaction="ignore")
+            w.writeheader()
+            w.writerows(kept)
 
     # -- loop ------------------------------------------------------------------------------------
     def wall(self) -> float:
@@ -265,6 +282,8 @@ class Trainer:
     def run(self) -> dict:
         self._t0 = time.monotonic()
         pool = RolloutPool(self.cfg, self.ray_address)
+        if self.cfg.workers > 0 and not self.ray_address:
+            torch.set_num_threads(1)  # the other cores belong to the rollout actors
         next_index = self.episode
         last_ckpt = last_val = time.monotonic()
         stop_at = time.monotonic() + 60 * self.max_minutes if self.max_minutes else math.inf
@@ -279,6 +298,11 @@ class Trainer:
                     pool.submit(self.rollout_spec(next_index))
                     next_index += 1
                 for result in pool.wait():
+                    # the actor gets its next episode before the learner trains on this one, so
+                    # rollouts and updates overlap (the actor's weights lag by one episode)
+                    while pool.ray and pool.free and next_index < self.total_episodes and time.monotonic() < stop_at:
+                        pool.submit(self.rollout_spec(next_index))
+                        next_index += 1
                     self.ingest(result)
                     pool.set_weights(self.policy)
                 if time.monotonic() - last_val >= 60 * self.cfg.validation.every_minutes and self.cfg.validation.episodes:
