@@ -14,7 +14,7 @@ maps:
   max_steps: 196
 bc:
   teacher: pursuit        # the strongest baseline on every preset
-  episodes: 70
+  episodes: 40
   beta_start: 1.0
   beta_end: 0.2
   lr: 0.0003

@@ -18,7 +18,7 @@ def random_graph(rng: np.random.Generator, n: int, k: int = 30, degree: int = 4)
     for _ in range(n * degree // 2):
         a, b = rng.integers(0, n, size=2)
         adj[a, b] = adj[b, a] = True
-    feats = rng.normal(size=(n, 6)).astype(np.float32)
+    feats = rng.normal(size=(n, 8)).astype(np.float32)
     current = int(rng.integers(n))
     nbrs = np.concatenate([[current], np.flatnonzero(adj[current] & (np.arange(n) != current))])[:k]
     slots = np.full(k, -1, dtype=np.int64)
@@ -37,7 +37,7 @@ def net():
 
 def test_encoder_attends_only_along_graph_edges():
     torch.manual_seed(0)
-    cfg = net_config({"n_features": 6, "dim": 16, "encoder_layers": 1, "heads": 2, "ff_dim": 32, "decoder_layers": 1})
+    cfg = net_config({"n_features": 8, "dim": 16, "encoder_layers": 1, "heads": 2, "ff_dim": 32, "decoder_layers": 1})
     trunk = PolicyNet(cfg).trunk.eval()
     g = random_graph(np.random.default_rng(1), 12, degree=1)
     b = collate([g])

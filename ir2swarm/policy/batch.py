@@ -4,9 +4,16 @@
 the adjacency as CSR neighbour lists (self loop first), the current node and the action slots.
 `collate` pads a list of them to the largest graph of the batch (no graph is ever cut or skipped).
 
-The x, y features are made relative to the robot's node here (the observation keeps absolute
-map coordinates for every other reader): a policy should not have to relearn a corridor for every
-place it appears in.
+The network reads the observation's features (`ir2swarm.observation.FEATURES`) with x, y made
+relative to the robot's node (the observation keeps absolute map coordinates for every other
+reader: a policy should not have to relearn a corridor for every place it appears in), plus two
+features derived from the same observation, its graph and utilities (`INPUT_FEATURES`):
+  path_from_robot   shortest-path length along the graph from the robot's node, / PATH_SCALE
+  path_to_frontier  shortest-path length to the nearest node with utility > 0, / PATH_SCALE
+(both clipped at PATH_CLIP; unreachable = PATH_CLIP). Attention layers only pass information a few
+graph hops; these carry the whole graph's distances to every node, so the pointer can tell which
+neighbour leads toward far frontiers once the robot's surroundings are explored (without them the
+small network trained here stood still in explored rooms: 83-161 of 196 steps on a hybrid map).
 """
 
 from __future__ import annotations
@@ -16,7 +23,14 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
-from ir2swarm.observation import Observation
+from scipy.sparse import csr_matrix
+from scipy.sparse.csgraph import dijkstra
+
+from ir2swarm.observation import FEATURES, Observation
+
+INPUT_FEATURES = FEATURES + ("path_from_robot", "path_to_frontier")
+PATH_SCALE = 100.0  # cells
+PATH_CLIP = 10.0
 
 
 @dataclass
@@ -38,16 +52,35 @@ class GraphInput:
 
 
 def from_observation(obs: Observation) -> GraphInput:
-    feats = obs.features.astype(np.float32, copy=True)
-    feats[:, 0:2] -= feats[obs.current_index, 0:2]
+    n = len(obs.features)
+    feats = np.empty((n, len(INPUT_FEATURES)), dtype=np.float32)
+    feats[:, : len(FEATURES)] = obs.features
+    feats[:, 0:2] -= obs.features[obs.current_index, 0:2]
     adj = np.asarray(obs.adjacency, dtype=bool)
-    n = len(feats)
     rows, cols = np.nonzero(adj | np.eye(n, dtype=bool))
     order = np.lexsort((cols != rows, rows))  # by row, the node itself first
     rows, cols = rows[order], cols[order]
     indptr = np.searchsorted(rows, np.arange(n + 1)).astype(np.int32)
+    feats[:, len(FEATURES):] = path_features(obs, rows, cols)
     return GraphInput(feats, indptr, cols.astype(np.int32), int(obs.current_index),
                       np.asarray(obs.neighbor_indices, dtype=np.int64).copy(), np.asarray(obs.neighbor_mask, dtype=bool).copy())
+
+
+def path_features(obs: Observation, rows: np.ndarray, cols: np.ndarray) -> np.ndarray:
+    """[N, 2]: graph path length from the robot's node and to the nearest node with utility."""
+    n = len(obs.features)
+    off = rows != cols
+    r, c = rows[off], cols[off]
+    length = np.hypot(*(obs.node_xy[r] - obs.node_xy[c]).T.astype(float))
+    graph = csr_matrix((np.maximum(length, 1e-6), (r, c)), shape=(n, n))
+    out = np.full((n, 2), PATH_CLIP, dtype=np.float32)
+    out[:, 0] = dijkstra(graph, directed=False, indices=int(obs.current_index))
+    sources = np.flatnonzero(obs.features[:, FEATURES.index("utility")] > 0)
+    if len(sources):
+        out[:, 1] = dijkstra(graph, directed=False, indices=sources, min_only=True)
+    out /= PATH_SCALE
+    out[~np.isfinite(out)] = PATH_CLIP
+    return np.minimum(out, PATH_CLIP)
 
 
 def collate(items: list[GraphInput], device: str | torch.device = "cpu") -> dict[str, torch.Tensor]:

@@ -31,7 +31,7 @@ from torch.nn import functional as F
 
 @dataclass(frozen=True)
 class NetConfig:
-    n_features: int = 6
+    n_features: int = 8  # len(ir2swarm.policy.batch.INPUT_FEATURES)
     dim: int = 128
     encoder_layers: int = 6
     heads: int = 8

@@ -10,7 +10,7 @@ stay, slots 1.. its graph neighbours). All agents terminate together when the ta
 are truncated together when the step budget (`max_steps`) runs out first.
 
 Observation of one agent, a `gymnasium.spaces.Dict` of padded arrays (N = max_nodes):
-  features      float32 [N, F]   the network inputs (ir2swarm.observation.FEATURES, x and y relative
+  features      float32 [N, F]   the network inputs (ir2swarm.policy.batch.INPUT_FEATURES, x and y relative
                                  to the robot's node as `ir2swarm.policy.from_observation` makes them);
                                  padded rows are 0
   node_mask     int8 [N]         1 for a real node
@@ -42,7 +42,7 @@ from pettingzoo import ParallelEnv
 from ir2swarm.config import Config
 from ir2swarm.graph import GraphParams
 from ir2swarm.maps import GroundTruth, generate
-from ir2swarm.observation import FEATURES
+from ir2swarm.policy.batch import INPUT_FEATURES
 from ir2swarm.planners.ir2 import Prepared
 from ir2swarm.train.env import StepResult, SwarmEnv
 from ir2swarm.train.reward import RewardConfig
@@ -93,7 +93,7 @@ class SwarmParallelEnv(ParallelEnv):
         self.render_mode = None
         self._seeds = np.random.default_rng(seed)  # episode seeds for reset() without a seed
         self.episode_seed: int | None = None
-        f = len(FEATURES)
+        f = len(INPUT_FEATURES)
         m, k = self.max_nodes, self.k
         self._obs_space = spaces.Dict({
             "features": spaces.Box(-np.inf, np.inf, shape=(m, f), dtype=np.float32),
@@ -177,7 +177,7 @@ class SwarmParallelEnv(ParallelEnv):
 
     def _observation(self, agent: str, prep: Prepared | None) -> dict:
         m, k = self.max_nodes, self.k
-        features = np.zeros((m, len(FEATURES)), dtype=np.float32)
+        features = np.zeros((m, len(INPUT_FEATURES)), dtype=np.float32)
         node_mask = np.zeros(m, dtype=np.int8)
         adjacency = np.zeros((m, m), dtype=np.int8)
         adjacency[np.arange(m), np.arange(m)] = 1

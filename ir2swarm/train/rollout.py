@@ -68,11 +68,12 @@ class Rollouts:
                     picks = logits.argmax(-1).tolist()
                 for i, a in zip(live, picks):
                     slots[i] = int(a)
+            labels = list(env.labels)  # this observation's teacher slots (observe() below replaces them)
             use_teacher = [bool(teacher) and mode == "dagger" and rng.random() < beta for _ in range(env.n_robots)]
             for i in live:
                 if teacher:
-                    samples.append((inputs[i], env.labels[i]))
-                    agree += int(slots[i] == env.labels[i])
+                    samples.append((inputs[i], labels[i]))
+                    agree += int(slots[i] == labels[i])
                 decisions += 1
             res = env.step(slots, use_teacher)
             ret += res.rewards
@@ -84,7 +85,7 @@ class Rollouts:
                     if pending[i] is not None:  # s' of the previous transition is this step's s
                         transitions.append(pending[i] | {"next": inputs[i]})
                     pending[i] = {"obs": inputs[i], "action": slots[i], "reward": float(res.rewards[i]),
-                                  "done": bool(res.done), "label": env.labels[i] if teacher else -1}
+                                  "done": bool(res.done), "label": labels[i] if teacher else -1}
             if end:
                 break
         if mode == "sac":
