@@ -98,3 +98,24 @@ def test_model_file_round_trip_and_bad_files(tmp_path, net):
     torch.save({"something": 1}, tmp_path / "other.pt")
     with pytest.raises(ModelError, match="not an ir2swarm model"):
         load_model(tmp_path / "other.pt")
+
+
+def test_path_features_follow_the_graph_not_the_straight_line():
+    from ir2swarm.observation import Observation
+    from ir2swarm.policy.batch import PATH_CLIP, PATH_SCALE, from_observation
+
+    # a U: 0 - 1 - 2 - 3 with 3 right below 0 (close in a straight line, far along the graph)
+    xy = np.array([[0, 0], [100, 0], [100, 50], [0, 50], [500, 500]])
+    adj = np.eye(5, dtype=bool)
+    for a, b in ((0, 1), (1, 2), (2, 3)):
+        adj[a, b] = adj[b, a] = True  # node 4 is cut off
+    feats = np.zeros((5, 6), np.float32)
+    feats[3, 2] = 0.5  # only node 3 sees frontier
+    slots = np.array([0, 1, -1])
+    obs = Observation(xy[:, 1] * 1000 + xy[:, 0], xy, feats, adj, 0, slots, slots >= 0)
+    g = from_observation(obs)
+    from_robot, to_frontier = g.features[:, 6] * PATH_SCALE, g.features[:, 7] * PATH_SCALE
+    assert from_robot[:4] == pytest.approx([0, 100, 150, 250])
+    assert to_frontier[:4] == pytest.approx([250, 150, 100, 0])
+    assert g.features[4, 6] == g.features[4, 7] == PATH_CLIP  # unreachable
+    assert g.features[0, 0] == 0 and g.features[1, 0] == 0.0 + feats[1, 0] - feats[0, 0]
