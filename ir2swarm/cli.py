@@ -17,6 +17,11 @@ def _bench(args: argparse.Namespace) -> int:
         from ir2swarm.bench.policy import run_policy_bench
 
         results = run_policy_bench(args.json, seed=args.seed, use_ray=args.ray)
+    elif args.suite == "runtime":
+        from ir2swarm.bench.runtime import run_runtime_bench
+
+        results = run_runtime_bench(args.json, robots=args.robots, seed=args.seed, steps=args.steps,
+                                    planner=args.planner)
     else:
         from ir2swarm.bench.plan import run_plan_bench
 
@@ -68,10 +73,14 @@ def build_parser() -> argparse.ArgumentParser:
     maps_cli.register(sub)
 
     bench = sub.add_parser("bench", help="time the hot paths against naive references in the same run")
-    bench.add_argument("suite", choices=["core", "plan", "policy"])
+    bench.add_argument("suite", choices=["core", "plan", "policy", "runtime"])
     bench.add_argument("--json", metavar="FILE", help="also write the figures as JSON")
     bench.add_argument("--seed", type=int, default=0)
     bench.add_argument("--ray", action="store_true", help="policy: also time rollouts on 1 and 2 Ray workers")
+    bench.add_argument("--robots", type=int, nargs="+", metavar="N", help="runtime: team sizes (default: 4 8 16)")
+    bench.add_argument("--steps", type=int, default=30, help="runtime: lockstep ticks per launch")
+    bench.add_argument("--planner", default="pursuit",
+                       help="runtime: planner of the timed launches (memory with the policy: one more ir2 launch)")
     bench.set_defaults(func=_bench)
 
     view = sub.add_parser("view", help="open a run's recording (RUN_DIR/recording.rrd) in the Rerun viewer")

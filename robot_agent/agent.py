@@ -88,6 +88,9 @@ class Agent:
         self.stats = {"shares_sent": 0, "shares_received": 0, "map_delta": 0, "graph_delta": 0,
                       "full_map_equivalent": 0, "resync_requests": 0, "resyncs": 0, "resync_refused": 0}
         self.plan_ms: list[float] = []
+        # per decision [tick, plan ms, plan CPU ms, obs -> decision ms, its CPU ms] (`ir2swarm bench runtime`)
+        self.plan_trace: list[list[float]] = []
+        self.obs_clock = (0.0, 0.0)  # (perf_counter, thread_time) when this tick's observation arrived
         self.stop_reason = None
 
     def log(self, msg: str) -> None:
@@ -139,6 +142,7 @@ class Agent:
 
     # -- one tick --------------------------------------------------------------------------------
     def on_obs(self, msg: wire.Message) -> None:
+        self.obs_clock = (time.perf_counter(), time.thread_time())
         b = msg.body
         if self.belief is None:
             if b["start"] is None:
@@ -232,13 +236,17 @@ class Agent:
     def decide(self, t: int) -> None:
         view = RobotView(self.id, self.n, t, self.position.copy(), self.belief, self.teammates,
                          list(self.connected), self.distance, sensor_range=float(self.cfg.sim.sensor_range))
-        t0 = time.perf_counter()
+        t0, cpu0 = time.perf_counter(), time.thread_time()
         d = self.planner.decide(view)
         self.plan_ms.append((time.perf_counter() - t0) * 1e3)
+        plan_cpu = (time.thread_time() - cpu0) * 1e3
         self.intent = dict(d.intent or {})
         target = None if d.target is None else (int(d.target[0]), int(d.target[1]))
         self.pub_decision.put(self.outbox.encode("decision", t, {"target": target,
                                                                  "free_cells": int(self.belief.free_cells)}))
+        self.plan_trace.append([t, round(self.plan_ms[-1], 3), round(plan_cpu, 3),
+                                round((time.perf_counter() - self.obs_clock[0]) * 1e3, 3),
+                                round((time.thread_time() - self.obs_clock[1]) * 1e3, 3)])
         self.decided_tick = t
         self.record(t)
 
@@ -307,6 +315,7 @@ class Agent:
         ms = sorted(self.plan_ms)
         return {"id": self.id, "planner": self.planner_name, "stop": self.stop_reason or "signal",
                 "decisions": len(self.plan_ms), "plan_ms_median": ms[len(ms) // 2] if ms else None,
+                "plan_trace": self.plan_trace,
                 "rejected": self.inbox.rejected, "duplicates": self.inbox.duplicates,
                 "gaps": self.sharing.gaps if self.belief is not None else 0, **self.stats}
 

@@ -79,6 +79,9 @@ class World:
         self.alive = set(range(self.n))
         self.late = [0] * self.n  # ticks a robot did not answer in time
         self.tick_ms: list[float] = []
+        # per tick [wall, simulation (links, moves, scans), this thread's CPU] ms: `ir2swarm bench runtime`
+        self.tick_trace: list[list[float]] = []
+        self.links_ms = 0.0
         self.recorder = process.make_recorder(args.run, ROLE, args.out, live=args.live)
 
     def log(self, msg: str) -> None:
@@ -111,7 +114,7 @@ class World:
         t, reason = 0, "stopped"
         try:
             while not process.stop_requested():
-                t0 = time.perf_counter()
+                t0, cpu0 = time.perf_counter(), time.thread_time()
                 links = self.publish_tick(t)
                 targets = self.collect(t, inbox, lv)
                 explored = [c / self.gt.free_count for c in self.free_cells]
@@ -124,9 +127,13 @@ class World:
                 if not self.alive:
                     reason = "no robots left"
                     break
+                s0 = time.perf_counter()
                 self.advance(targets)
+                sim_ms = self.links_ms + (time.perf_counter() - s0) * 1e3
                 t += 1
                 self.tick_ms.append((time.perf_counter() - t0) * 1e3)
+                self.tick_trace.append([round(self.tick_ms[-1], 3), round(sim_ms, 3),
+                                        round((time.thread_time() - cpu0) * 1e3, 3)])
         finally:
             success = reason == "done"
             for _ in range(3):  # DROP congestion control: say it more than once
@@ -137,8 +144,10 @@ class World:
 
     def publish_tick(self, t: int) -> np.ndarray:
         positions = self.sim.positions()
+        s0 = time.perf_counter()
         links = self.sim.model.links(self.gt.free, positions.astype(np.float64))
         comps = components(links)
+        self.links_ms = (time.perf_counter() - s0) * 1e3
         comp_of = {m: c for c in comps for m in c}
         self.pub_links.put(self.outbox.encode("links", t, {"links": links, "positions": positions,
                                                           "robots": sorted(self.alive)}))
@@ -227,7 +236,7 @@ class World:
         ms = sorted(self.tick_ms)
         return {"map": self.gt.name, "seed": self.seed, "success": reason == "done", "steps": t, "reason": reason,
                 "robots": robots, "tick_ms_median": ms[len(ms) // 2] if ms else None,
-                "tick_ms_mean": sum(ms) / len(ms) if ms else None}
+                "tick_ms_mean": sum(ms) / len(ms) if ms else None, "tick_trace": self.tick_trace}
 
 
 def serve(args: argparse.Namespace) -> int:
