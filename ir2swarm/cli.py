@@ -78,7 +78,7 @@ def build_parser() -> argparse.ArgumentParser:
     bench.add_argument("--seed", type=int, default=0)
     bench.add_argument("--ray", action="store_true", help="policy: also time rollouts on 1 and 2 Ray workers")
     bench.add_argument("--robots", type=int, nargs="+", metavar="N", help="runtime: team sizes (default: 4 8 16)")
-    bench.add_argument("--steps", type=int, default=30, help="runtime: lockstep ticks per launch")
+    bench.add_argument("--steps", type=int, default=40, help="runtime: lockstep ticks per launch")
     bench.add_argument("--planner", default="pursuit",
                        help="runtime: planner of the timed launches (memory with the policy: one more ir2 launch)")
     bench.set_defaults(func=_bench)

@@ -302,7 +302,7 @@ def _fmt(v, spec: str = ".2f") -> str:
 
 
 def run_runtime_bench(json_path: str | None = None, robots: list[int] | None = None, seed: int = 0,
-                      steps: int = 30, planner: str = "pursuit", policy_run: bool = True, echo=print) -> dict:
+                      steps: int = 40, planner: str = "pursuit", policy_run: bool = True, echo=print) -> dict:
     from ir2swarm.maps import generate
     from ir2swarm.maps.io import save_png
     from ir2swarm.config import ConfigError
