@@ -305,3 +305,75 @@ def test_two_hardware_robots_explore_a_map_through_the_router(tmp_path):
     # robot 0's stack sent a pose off the map, a NaN pose, a grid of the wrong size, one of another resolution
     assert reports[0]["rejected_pose"] == 1 and reports[0]["rejected"] == 1 and reports[0]["rejected_grid"] == 2
     assert reports[1]["rejected_pose"] == reports[1]["rejected"] == reports[1]["rejected_grid"] == 0
+
+
+class _Session:
+    """Records resync queries instead of sending them."""
+
+    def __init__(self):
+        self.gets = []
+
+    def get(self, selector, handler, timeout):
+        self.gets.append(selector)
+        return handler
+
+
+class _Query:
+    def __init__(self, selector: str):
+        key, _, params = selector.partition("?")
+        self.key_expr, self.parameters = key, dict(p.split("=") for p in params.split(";"))
+        self.replies, self.errors = [], []
+
+    def reply(self, key, raw):
+        self.replies.append(wire.decode(raw))
+
+    def reply_err(self, payload):
+        self.errors.append(payload)
+
+    def drop(self):
+        pass
+
+
+def test_teammates_find_each_other_by_beacons_and_a_lost_delta_is_resynced(tmp_path):
+    from ir2swarm.sensing import Lidar
+
+    cfg_path = write_config(tmp_path / "robot.yaml", team_size=2)
+    a, b = (hw.HardwareRobot(hw.load_hardware_config(cfg_path, robot_id=k)) for k in (0, 1))
+    gt = small_map()
+    lidar = Lidar(gt.free, SENSOR_CELLS)
+    cells = gt.start_cells()
+    for robot, cell in ((a, cells[0]), (b, cells[-1])):
+        robot.pub_team = {1 - robot.id: _Publisher()}
+        robot.session = _Session()
+        robot.position, robot.pose_m = np.array(cell, np.int32), robot.frame.centre_of(*cell)
+        robot.belief.observe(*lidar.scan(cell))
+
+    def deliver(src, dst, now, lose=False):
+        (msg,) = src.pub_team[dst.id].sent
+        src.pub_team[dst.id].sent.clear()
+        if not lose:
+            dst.handle(dst.keys.team(dst.id, src.id), msg, now)
+        return msg
+
+    a.share(0.0)  # nobody heard yet: a beacon (no belief cells) that still introduces robot 0
+    assert a.stats["beacons_sent"] == 1 and wire.belief_delta(deliver(a, b, 0.0).body).indices.size == 0
+    assert b.connected(0.1) == [0] and b.teammates[0].position.tolist() == a.position.tolist()
+    b.share(0.1)  # b hears a: its whole belief goes out
+    deliver(b, a, 0.1)
+    assert a.connected(0.2) == [1] and np.array_equal(a.belief.grid, np.maximum(a.belief.grid, b.belief.grid))
+    a.share(0.2)
+    deliver(a, b, 0.2, lose=True)  # the radio drops a's first full share
+    a.belief.observe(*lidar.scan(cells[len(cells) // 2]))
+    a.share(0.3)
+    deliver(a, b, 0.3)  # its base is newer than what b holds of a: a gap, and b asks for a resync
+    assert b.sharing.gaps == 1 and b.stats["resync_requests"] == 1
+    (selector,) = b.session.gets
+    query = _Query(selector)
+    a.answer_resync(query, 0.4)
+    (reply,) = query.replies
+    b.sharing.apply_resync(0, wire.belief_delta(reply.body))
+    assert np.array_equal(b.belief.grid, np.maximum(a.belief.grid, b.belief.grid))  # nothing of a's is missing
+    stranger = _Query(f"{a.keys.resync(0)}?since=0;from=1")
+    a.answer_resync(stranger, 0.4 + 10.0)  # long after b was last heard: not connected, refused
+    assert stranger.errors and not stranger.replies
+    assert a.stats["rejected_share"] == b.stats["rejected_share"] == 0
