@@ -14,16 +14,16 @@ maps:
   max_steps: 384
 bc:
   teacher: pursuit
-  episodes: 200
-  beta_start: 0.3
+  episodes: 100
+  beta_start: 0.5
   beta_end: 0.0
   lr: 0.0002
   batch: 64
   updates_per_episode: 16
 sac:
-  episodes: 400
+  episodes: 60
   init_log_alpha: -6.0    # authors' stage-2 figure
-  critic_warmup: 500
+  critic_warmup: 200      # gradient steps on the critics alone before the policy moves
   bc_weight: 0.5
 validation:
   kind: hybrid
