@@ -209,6 +209,36 @@ def unpack_value(data: bytes) -> Any:
         raise WireError(f"malformed message: {type(exc).__name__}: {exc}") from None
 
 
+def narrow_ints(arr: np.ndarray) -> np.ndarray:
+    """The same integers in the smallest unsigned dtype that holds them (int64 graph xy and edge
+    indices fit uint16 on any map up to 65535 cells a side): a quarter of the bytes, same values."""
+    arr = np.asarray(arr)
+    if arr.dtype.kind not in "iu" or arr.size == 0 or arr.min() < 0:
+        return arr
+    top = int(arr.max())
+    for dtype in (np.uint8, np.uint16, np.uint32):
+        if top <= np.iinfo(dtype).max:
+            return arr.astype(dtype)
+    return arr
+
+
+def prepack(value: Any) -> tuple[Any, int]:
+    """`value` with its arrays packed now, and its packed size: put the result in a body and the
+    message encoder copies the packed arrays as they are (sized once, not packed twice)."""
+    def walk(v: Any) -> Any:
+        if isinstance(v, np.ndarray):
+            return msgpack.ExtType(_EXT_ARRAY, _pack_array(v))
+        if isinstance(v, dict):
+            return {k: walk(x) for k, x in v.items()}
+        return v
+
+    try:
+        packed = walk(value)
+        return packed, len(_packb(packed))
+    except (TypeError, ValueError, OverflowError) as exc:
+        raise WireError(f"cannot encode: {exc}") from exc
+
+
 # -- body schemas ---------------------------------------------------------------------------------
 
 def _int(v: Any) -> bool:
@@ -221,8 +251,17 @@ def _num(v: Any) -> bool:
 
 def _array(ndim: int | None = None, kinds: str = "biuf", last: int | None = None) -> Callable[[Any], bool]:
     def ok(v: Any) -> bool:
-        return (isinstance(v, np.ndarray) and v.dtype.kind in kinds and (ndim is None or v.ndim == ndim)
-                and (last is None or (v.ndim >= 1 and v.shape[-1] == last)))
+        if isinstance(v, msgpack.ExtType):  # an array `prepack`ed by the sender: check its header
+            if v.code != _EXT_ARRAY:
+                return False
+            dtype, shape = msgpack.unpackb(v.data, raw=False)[:2]
+            kind, dims = np.dtype(dtype).kind, len(shape)
+        else:
+            if not isinstance(v, np.ndarray):
+                return False
+            kind, shape, dims = v.dtype.kind, v.shape, v.ndim
+        return (kind in kinds and (ndim is None or dims == ndim)
+                and (last is None or (dims >= 1 and shape[-1] == last)))
     return ok
 
 

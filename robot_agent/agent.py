@@ -19,7 +19,7 @@ import numpy as np
 import zenoh
 
 from ir2swarm import wire
-from ir2swarm.belief import Belief, encode_delta
+from ir2swarm.belief import Belief
 from ir2swarm.eval.episode import team_planner
 from ir2swarm.planners import REGISTRY
 from ir2swarm.planners.base import RobotView
@@ -28,10 +28,9 @@ from ir2swarm.runtime.defaults import DEFAULT_PLANNER
 from ir2swarm.runtime.seeds import episode_seed_for_run
 from ir2swarm.runtime.session import Inbox, client_session, publisher
 from ir2swarm.sim import TeammateRecord, hop_records
-from robot_agent.sharing import BeliefSharing
+from robot_agent.sharing import BeliefSharing, whole_belief_size
 
 ROLE = "robot"
-FULL_MAP_EVERY = 1  # ticks between full-map size estimates (for the bytes comparison)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -90,6 +89,7 @@ class Agent:
         self.plan_ms: list[float] = []
         # per decision [tick, plan ms, plan CPU ms, obs -> decision ms, its CPU ms] (`ir2swarm bench runtime`)
         self.plan_trace: list[list[float]] = []
+        self.sent_belief: tuple | None = None  # (grid, version, shares) of this tick's shares
         self.obs_clock = (0.0, 0.0)  # (perf_counter, thread_time) when this tick's observation arrived
         self.stop_reason = None
 
@@ -176,21 +176,22 @@ class Agent:
     def share(self, t: int) -> None:
         record = wire.record_to_wire(self.own_record(t))
         table = {k: wire.record_to_wire(r) for k, r in self.teammates.items()}
-        full = None
         for k in self.connected:
             belief = self.sharing.outgoing(k)
-            graph = self.planner.share(k)
-            if graph is not None:
-                graph = {"nodes": np.asarray(graph["nodes"]), "edges": np.asarray(graph["edges"])}
+            graph, graph_bytes = self.planner.share(k), 0
+            if graph is not None:  # same integers in narrower dtypes (the merge reads them as int64)
+                graph, graph_bytes = wire.prepack({"nodes": wire.narrow_ints(graph["nodes"]),
+                                                   "edges": wire.narrow_ints(graph["edges"])})
             body = {"dst": k, "belief": belief, "record": record, "teammates": table, "graph": graph}
             self.pub_tx.put(self.outbox.encode("share", t, body))
             self.stats["shares_sent"] += 1
             self.stats["map_delta"] += len(belief)
-            self.stats["graph_delta"] += len(wire.pack_value(graph)) if graph is not None else 0
-            if full is None:
-                full = len(encode_delta(self.belief.delta_since(0)))
-            self.stats["full_map_equivalent"] += full
+            self.stats["graph_delta"] += graph_bytes
         self.pub_tx.put(self.outbox.encode("tick_end", t, {"sent": len(self.connected)}))
+        # whole maps instead: sized after the decision is out (off the tick's critical path), from
+        # the belief as it was sent
+        self.sent_belief = (self.belief.grid.copy(), self.belief.version, len(self.connected)) \
+            if self.connected else None
 
     def finish_tick(self) -> None:
         t = self.obs_tick
@@ -199,12 +200,13 @@ class Agent:
         # this tick's shares, and older ones a delayed radio handed over only now; in sender order
         arrived = [m for k in sorted(self.shares) if k <= t for m in self.shares.pop(k)]
         arrived.sort(key=lambda m: (m.sender_id, m.seq))
-        senders = []
+        senders, gaps = [], False
         for m in arrived:
             j = m.sender_id
             try:
                 delta = wire.belief_delta(m.body)
                 if not self.sharing.incoming(j, delta):
+                    gaps = True
                     self.request_resync(j)
             except (wire.WireError, ValueError) as exc:
                 self.inbox.rejected += 1
@@ -213,6 +215,8 @@ class Agent:
             self.stats["shares_received"] += 1
             senders.append(m)
         self.hop(t, senders)
+        if self.exact_sync and self.lockstep and not gaps and {m.sender_id for m in senders} == set(self.connected):
+            self.sharing.settle(self.connected)  # each of them now holds what we hold
         for m in senders:  # the planners' bulky state, in sender order (as eval's exchange)
             if m.body["graph"] is not None:
                 self.planner.receive(m.sender_id, m.body["graph"])
@@ -248,6 +252,10 @@ class Agent:
                                 round((time.perf_counter() - self.obs_clock[0]) * 1e3, 3),
                                 round((time.thread_time() - self.obs_clock[1]) * 1e3, 3)])
         self.decided_tick = t
+        if self.sent_belief is not None:
+            grid, version, shares = self.sent_belief
+            self.stats["full_map_equivalent"] += shares * whole_belief_size(grid, version)
+            self.sent_belief = None
         self.record(t)
 
     def record(self, t: int) -> None:

@@ -1,14 +1,28 @@
 """Belief sharing bookkeeping of one robot: deltas since what each teammate holds, gap detection.
 
 `held[k]`: the version of our belief we last sent teammate k (k holds at least that, once it
-arrived). `have[j]`: the version of j's belief we hold. A delta whose base is newer than `have[j]`
-means we missed one of j's messages: we still merge it (merging is a max, never wrong), and ask j for
-everything since `have[j]` (a resync). Merging never loses a cell, so this is exact.
+arrived); a delta to k is labelled with it as its base. `have[j]`: the version of j's belief we
+hold. A delta whose base is newer than `have[j]` means we missed one of j's messages: we still
+merge it (merging is a max, never wrong), and ask j for everything since `have[j]` (a resync).
+Merging never loses a cell, so this is exact.
+
+`settle(peers)`: after a lossless lockstep tick in which we heard every member of our component,
+each of them ends the tick holding the union, which is what we hold: so the cells we merged that
+tick need not travel back. The next delta to such a peer starts after our post-merge version but
+keeps its base label (`held[k]`), so the receiver's gap check is unchanged. Should a peer have
+missed a teammate's share after all, it sees the gap on that teammate's next share and resyncs
+from it (the cells came from there).
 """
 
 from __future__ import annotations
 
-from ir2swarm.belief import Belief, BeliefDelta, encode_delta
+import dataclasses
+import zlib
+
+import msgpack
+import numpy as np
+
+from ir2swarm.belief import DELTA_FORMAT, Belief, BeliefDelta, encode_delta
 
 
 class BeliefSharing:
@@ -16,14 +30,27 @@ class BeliefSharing:
         self.belief = belief
         self.held: dict[int, int] = {}
         self.have: dict[int, int] = {}
+        self._settled: dict[int, int] = {}  # peer -> our version it holds beyond held[peer] (settle)
         self.gaps = 0
         self.resyncs = 0
 
     def outgoing(self, peer: int) -> bytes:
-        """The encoded delta for `peer`: every change since the version it was last sent."""
-        delta = self.belief.delta_since(min(self.held.get(peer, 0), self.belief.version))
-        self.held[peer] = self.belief.version
+        """The encoded delta for `peer`: every change since the version it was last sent (after
+        what `settle` recorded it holds anyway)."""
+        version = self.belief.version
+        base = min(self.held.get(peer, 0), version)
+        start = min(max(base, self._settled.pop(peer, base)), version)
+        delta = self.belief.delta_since(start)
+        if start != base:
+            delta = dataclasses.replace(delta, base_version=base)
+        self.held[peer] = version
         return encode_delta(delta)
+
+    def settle(self, peers) -> None:
+        """Every peer in `peers` holds our whole belief as it is now (see the module docstring)."""
+        for k in peers:
+            if k in self.held:
+                self._settled[k] = self.belief.version
 
     def incoming(self, sender: int, delta: BeliefDelta) -> bool:
         """Merge a teammate's delta; False when it shows a gap (then `resync_from(sender)`)."""
@@ -49,3 +76,24 @@ class BeliefSharing:
         if delta.base_version <= self.have.get(sender, 0):
             self.have[sender] = max(self.have.get(sender, 0), delta.version)
             self.resyncs += 1
+
+
+def whole_belief_size(grid: np.ndarray, version: int) -> int:
+    """Bytes of a whole belief sent the way deltas travel: `encode_delta(delta_since(0))`, byte for
+    byte (every known cell is in that delta, every unknown one is 0 in its box), built from the
+    grid's bounding box directly instead of gathering the change log (a few times cheaper)."""
+    rows, cols = np.flatnonzero(grid.any(axis=1)), np.flatnonzero(grid.any(axis=0))
+    if rows.size == 0:
+        return len(encode_delta(BeliefDelta(grid.shape, 0, int(version), np.zeros(0, np.int64),
+                                            np.zeros(0, np.uint8))))
+    y0, x0 = int(rows[0]), int(cols[0])
+    box = grid[y0:int(rows[-1]) + 1, x0:int(cols[-1]) + 1]
+    bh, bw = box.shape
+    patch = np.zeros(bh * bw + (-(bh * bw)) % 4, dtype=np.uint8)
+    patch[:bh * bw] = box.reshape(-1)
+    q = patch.reshape(-1, 4)
+    packed = (q[:, 0] | (q[:, 1] << 2) | (q[:, 2] << 4) | (q[:, 3] << 6)).astype(np.uint8)
+    h, w = grid.shape
+    return len(msgpack.packb({"fmt": DELTA_FORMAT, "shape": [h, w], "base": 0, "version": int(version),
+                              "box": [x0, y0, bw, bh], "cells": zlib.compress(packed.tobytes(), 6)},
+                             use_bin_type=True))

@@ -10,8 +10,8 @@ import numpy as np
 import pytest
 
 from ir2swarm import wire
-from ir2swarm.belief import Belief, decode_delta
-from robot_agent.sharing import BeliefSharing
+from ir2swarm.belief import Belief, decode_delta, encode_delta
+from robot_agent.sharing import BeliefSharing, whole_belief_size
 
 from tests.test_runtime_launch import launch
 
@@ -59,6 +59,48 @@ def test_a_missed_message_is_detected_and_a_resync_restores_the_receiver():
     assert receiver.have[0] == sender.belief.version
     scan(sender.belief, rng)  # and the next delta is in sync again
     assert receiver.incoming(0, through_wire(sender.outgoing(1), 5))
+
+
+def test_settled_ticks_send_only_new_cells_and_stay_exact():
+    """After a lossless tick in which everybody heard everybody, nobody re-sends what it merged,
+    the receivers' gap checks still pass, and every member still ends each tick with the union."""
+    rng = np.random.default_rng(3)
+    team = [BeliefSharing(Belief((40, 40))) for _ in range(3)]
+    for tick in range(8):
+        for s in team:
+            scan(s.belief, rng)
+        own = [s.belief.delta_since(s.held.get((i + 1) % 3, 0) if tick else 0) for i, s in enumerate(team)]
+        shares = {(i, k): team[i].outgoing(k) for i in range(3) for k in range(3) if k != i}
+        if tick:  # only the sender's own news since the last tick travels
+            for i in range(3):
+                assert len(decode_delta(shares[i, (i + 1) % 3])) <= len(own[i])
+        for (i, k), payload in sorted(shares.items()):
+            assert team[k].incoming(i, through_wire(payload, tick))  # no gap shown
+        for i, s in enumerate(team):
+            s.settle([k for k in range(3) if k != i])
+        assert all(np.array_equal(s.belief.grid, team[0].belief.grid) for s in team)
+    assert sum(s.gaps for s in team) == 0
+
+
+def test_whole_belief_size_is_the_encoded_whole_belief():
+    rng = np.random.default_rng(4)
+    b = Belief((30, 50))
+    assert whole_belief_size(b.grid, b.version) == len(encode_delta(b.delta_since(0)))
+    for _ in range(5):
+        scan(b, rng)
+        assert whole_belief_size(b.grid, b.version) == len(encode_delta(b.delta_since(0)))
+
+
+def test_narrowed_graph_arrays_keep_their_values():
+    nodes = np.array([[3, 499], [250, 0]], np.int64)
+    edges = np.array([[0, 1]], np.int64)
+    packed, size = wire.prepack({"nodes": wire.narrow_ints(nodes), "edges": wire.narrow_ints(edges)})
+    rec = {"position": np.array([0, 0], np.int32), "step": 0, "explored_cells": 0, "intent": {}}
+    raw = wire.encode("robot/0", 1, 0, "share", {"dst": 1, "belief": b"", "record": rec, "teammates": {},
+                                                "graph": packed})
+    graph = wire.decode(raw).body["graph"]
+    assert graph["nodes"].dtype == np.uint16 and np.array_equal(graph["nodes"], nodes)
+    assert np.array_equal(graph["edges"], edges) and size < len(wire.pack_value({"nodes": nodes, "edges": edges}))
 
 
 def test_resync_without_the_base_sends_everything():
