@@ -7,6 +7,7 @@ from ir2swarm.config import ConfigError, load_config
 from ir2swarm.eval.episode import run_episode
 from ir2swarm.eval.harness import run_eval
 from ir2swarm.maps import generate, save_png
+from ir2swarm.policy import ModelError
 
 EPISODE_FIELDS = {"map", "success", "steps", "distance", "distance_max", "explored", "map_area_std", "plan_ms",
                   "connected_fraction", "distance_floor"}
@@ -56,7 +57,8 @@ def test_results_do_not_depend_on_the_number_of_workers(tiny_maps):
 
 def test_map_area_std_measures_the_split_of_the_work():
     gt = generate("hybrid", 44, width=200, height=200)
-    cfg = load_config(overrides={"sim": {"n_robots": 2, "max_steps": 120, "sensor_range": 40},
+    # 160 steps: the pair finishes in 124 since teammates' cells became graph nodes (was under 120)
+    cfg = load_config(overrides={"sim": {"n_robots": 2, "max_steps": 160, "sensor_range": 40},
                                  "comms": {"model": "proximity", "range": 60.0}})
     ep = run_episode(gt, "nearest", cfg, seed=1)
     assert ep["success"] and len(ep["explored_self"]) == 2
@@ -85,5 +87,11 @@ def test_eval_input_errors_are_clear(tiny_maps, tmp_path, capsys):
     with pytest.raises(ConfigError, match="exactly one"):
         run_eval(load_config(overrides={"eval": {"planner": "nearest"}}), progress=False)
     assert main(["eval", "compare", str(bad)]) == 2
-    with pytest.raises(ConfigError, match="unknown planner"):
-        run_eval(tiny_config(tiny_maps, planner="ir2"), progress=False)
+    missing = tmp_path / "no-such-model.pt"
+    cfg = tiny_config(tiny_maps, planner="ir2", workers=2)
+    cfg.planners["ir2"] = {"checkpoint": str(missing)}
+    with pytest.raises(ModelError, match="no-such-model.pt"):  # before any worker starts
+        run_eval(cfg, progress=False)
+    assert main(["eval", "--planner", "ir2", "--checkpoint", str(missing), "--maps", str(tiny_maps),
+                 "--episodes", "1"]) == 2
+    assert "no-such-model.pt: no model file" in capsys.readouterr().err

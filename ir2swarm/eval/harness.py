@@ -79,8 +79,18 @@ def _over_floor(episodes: list[dict]) -> float | None:
     return statistics.fmean(ratios) if ratios else None
 
 
+def check_planner_ready(cfg: Config) -> None:
+    """Fail before any episode runs when the planner cannot start (e.g. ir2 without its model file)."""
+    if cfg.eval.planner == "ir2":
+        from ir2swarm.config import planner_params
+        from ir2swarm.policy import load_model
+
+        load_model(planner_params(cfg, "ir2").get("checkpoint") or None)
+
+
 def run_eval(cfg: Config, progress: bool = True) -> dict:
     specs = episode_specs(cfg)
+    check_planner_ready(cfg)
     cfg_dict = dataclasses.asdict(cfg)
     workers = max(1, min(cfg.eval.workers, len(specs)))
     results: list[dict] = []
