@@ -32,11 +32,10 @@ from pathlib import Path
 from typing import Any, Optional
 
 import numpy as np
-import yaml
 
 from ir2swarm import wire
 from ir2swarm.belief import FREE, OCCUPIED, UNKNOWN, Belief, BeliefDelta, encode_delta
-from ir2swarm.config import ConfigError, from_dict
+from ir2swarm.config import ConfigError, from_dict, read_yaml_mapping
 from ir2swarm.planners import REGISTRY, make_planner
 from ir2swarm.planners.base import RobotView
 from ir2swarm.runtime import process
@@ -112,12 +111,7 @@ def load_hardware_config(path: str | Path, robot_id: int | None = None, run: str
                          planner: str | None = None) -> HardwareConfig:
     """robot.yaml, strictly (an unknown key or a wrong type is a ConfigError naming it)."""
     p = Path(path)
-    try:
-        data = yaml.safe_load(p.read_text()) or {}
-    except OSError as exc:
-        raise ConfigError(f"{p}: cannot read config ({exc.strerror or exc})") from exc
-    except yaml.YAMLError as exc:
-        raise ConfigError(f"{p}: not valid YAML ({exc})") from exc
+    data = read_yaml_mapping(p)
     try:
         cfg = from_dict(HardwareConfig, data)
         if robot_id is not None:

@@ -11,9 +11,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Optional
 
-import yaml
-
-from ir2swarm.config import Config, ConfigError, from_dict
+from ir2swarm.config import Config, ConfigError, from_dict, read_yaml_mapping
 from ir2swarm.train.reward import RewardConfig
 
 
@@ -97,17 +95,7 @@ class TrainConfig:
 
 
 def load_train_config(path: str | Path | None, overrides: dict | None = None) -> TrainConfig:
-    data: dict = {}
-    if path is not None:
-        p = Path(path)
-        try:
-            data = yaml.safe_load(p.read_text()) or {}
-        except OSError as exc:
-            raise ConfigError(f"{p}: cannot read config ({exc.strerror or exc})") from exc
-        except yaml.YAMLError as exc:
-            raise ConfigError(f"{p}: not valid YAML ({exc})") from exc
-        if not isinstance(data, dict):
-            raise ConfigError(f"{p}: a config file must hold a mapping at the top level")
+    data = read_yaml_mapping(path) if path is not None else {}
     data.update(overrides or {})
     try:
         cfg = from_dict(TrainConfig, data)
