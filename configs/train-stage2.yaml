@@ -14,14 +14,14 @@ maps:
   max_steps: 384
 bc:
   teacher: pursuit
-  episodes: 100
+  episodes: 60
   beta_start: 0.5
   beta_end: 0.0
   lr: 0.0002
   batch: 64
   updates_per_episode: 16
 sac:
-  episodes: 60
+  episodes: 40
   init_log_alpha: -6.0    # authors' stage-2 figure
   critic_warmup: 200      # gradient steps on the critics alone before the policy moves
   bc_weight: 0.5
