@@ -54,6 +54,7 @@ class HierarchicalGraph:
         self._epoch = 0  # bumped whenever the belief changed; keys the caches below
         self._local_cache: tuple | None = None
         self._dense_cache: tuple | None = None
+        self._frontier_dist: tuple | None = None  # (pool mask bytes, its distance transform)
 
     @property
     def version(self) -> int:
@@ -283,13 +284,21 @@ class HierarchicalGraph:
         # distance (in pool blocks) to the nearest block holding a frontier point
         no_frontier = (self.pool.rep < 0).astype(np.uint8)
         if not no_frontier.all():
-            dist = cv2.distanceTransform(no_frontier, cv2.DIST_L2, 5)
+            dist = self._frontier_distance(no_frontier)
             b = self.pool.pool
             keep |= dist[xy[:, 1] // b, xy[:, 0] // b] * b <= p.frontier_protect_radius + b
         removed = sparsify(gg, self._free, set(ids[keep].tolist()), p.merge_radius, p.max_global_edge)
         if removed:
             self._combined = None
         return removed
+
+    def _frontier_distance(self, no_frontier: np.ndarray) -> np.ndarray:
+        """Distance transform of the pool's frontier-free blocks, reused while they are unchanged
+        (a tick's merges of several teammates' graphs all see the same belief)."""
+        key = no_frontier.tobytes()
+        if self._frontier_dist is None or self._frontier_dist[0] != key:
+            self._frontier_dist = (key, cv2.distanceTransform(no_frontier, cv2.DIST_L2, 5))
+        return self._frontier_dist[1]
 
     # -- the combined graph ------------------------------------------------------------------------
     @property
