@@ -30,6 +30,9 @@ def session_config(mode: str = "client", connect: str | None = None, listen: str
     conf.insert_json5("mode", json.dumps(mode))
     conf.insert_json5("scouting/multicast/enabled", "false")
     conf.insert_json5("scouting/gossip/enabled", "false")
+    # no shared-memory transport: each process would map (and touch) a 16 MB pool for messages over
+    # 3 KB, RSS that buys nothing for the few-KB messages of a run through one loopback router
+    conf.insert_json5("transport/shared_memory/enabled", "false")
     if connect:
         conf.insert_json5("connect/endpoints", json.dumps([connect]))
     if listen:
