@@ -432,12 +432,13 @@ class HardwareRobot:
         for k in range(self.n):
             if k == self.id:
                 continue
-            graph = None
+            graph, graph_bytes = None, 0
             if k in linked:
                 belief = self.sharing.outgoing(k)
                 payload = self.planner.share(k)
-                if payload is not None:
-                    graph = {"nodes": np.asarray(payload["nodes"]), "edges": np.asarray(payload["edges"])}
+                if payload is not None:  # same integers in narrow dtypes, packed once (see agent.share)
+                    graph, graph_bytes = wire.prepack({"nodes": wire.narrow_ints(payload["nodes"]),
+                                                       "edges": wire.narrow_ints(payload["edges"])})
                 self.stats["shares_sent"] += 1
             else:
                 belief = empty_delta(self.belief.shape, min(self.sharing.held.get(k, 0), self.belief.version))
@@ -445,7 +446,7 @@ class HardwareRobot:
             body = {"dst": k, "belief": belief, "record": record, "teammates": table, "graph": graph}
             self.pub_team[k].put(self.outbox.encode("share", t, body))
             self.stats["map_delta"] += len(belief)
-            self.stats["graph_delta"] += len(wire.pack_value(graph)) if graph is not None else 0
+            self.stats["graph_delta"] += graph_bytes
 
     def request_resync(self, j: int) -> None:
         import zenoh
