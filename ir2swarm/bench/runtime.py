@@ -225,7 +225,8 @@ def tick_figures(world: dict, robots: list[dict]) -> dict:
         for row in r.get("plan_trace") or []:
             plans.setdefault(int(row[0]), []).append([float(v) for v in row[1:]])
     cols: dict[str, list[float]] = {k: [] for k in ("overhead", "world_side", "robot_side", "wall", "sim",
-                                                    "plan_max", "span_max", "robot_cpu", "world_cpu")}
+                                                    "plan_max", "span_max", "robot_cpu", "world_cpu",
+                                                    "plan_cpu_max", "runtime_cpu")}
     for t, (w, s, c) in enumerate(trace):
         if t < WARMUP_TICKS or t not in plans:
             continue
@@ -240,6 +241,11 @@ def tick_figures(world: dict, robots: list[dict]) -> dict:
             cols["robot_side"].append(span_max - plan_max)
             # CPU a robot spent on the tick beyond planning (median robot)
             cols["robot_cpu"].append(float(np.median([r[3] - r[1] for r in rows])))
+            # thread CPU beside the wall times (robots outnumbering cores queue for CPU): the slowest
+            # plan's CPU, and the runtime's own CPU on the tick = the world loop's beyond simulation
+            # + the busiest robot's beyond planning (broker and router not included)
+            cols["plan_cpu_max"].append(max(r[1] for r in rows))
+            cols["runtime_cpu"].append(max(c - s, 0.0) + max(r[3] - r[1] for r in rows))
     out = {"ticks": len(cols["wall"]), "overhead_ms_p95": _q(cols["overhead"], 0.95),
            "all_ticks_s": sum(row[0] for row in trace) / 1e3}
     for key, values in cols.items():
@@ -362,10 +368,12 @@ def run_runtime_bench(json_path: str | None = None, robots: list[int] | None = N
 
 def _table(results: dict, sizes: list[int], echo) -> None:
     rtt = results["round_trip"]["raw_ms_median"]
-    echo(f"{'robots':>6} {'ticks':>5} {'wall':>7} {'sim':>6} {'plan max':>8} {'overhead':>14} {'rtt':>6} "
+    echo(f"{'robots':>6} {'ticks':>5} {'wall':>7} {'sim':>6} {'plan max':>8} {'plan cpu':>8} {'overhead':>14} "
+         f"{'rt cpu':>6} {'rtt':>6} "
          f"{'ovh/rtt':>7} {'world':>6} {'robots':>6} {'rb cpu':>6} {'wd cpu':>6} {'shares/s':>8} {'brk msg/s':>9} "
          f"{'bytes':>7} {'map':>7} {'RSS max':>7} {'PSS':>5}")
-    echo(f"{'':>6} {'':>5} {'ms med':>7} {'ms med':>6} {'ms med':>8} {'ms med / p95':>14} {'ms':>6} {'':>7} "
+    echo(f"{'':>6} {'':>5} {'ms med':>7} {'ms med':>6} {'ms med':>8} {'ms med':>8} {'ms med / p95':>14} "
+         f"{'ms med':>6} {'ms':>6} {'':>7} "
          f"{'side':>6} {'side':>6} {'ms':>6} {'ms':>6} {'':>8} {'':>9} {'/full':>7} {'/full':>7} {'MB':>7} {'MB':>5}")
     rows = [(str(n), results[f"robots_{n}"]) for n in sizes]
     if "policy_memory" in results:
@@ -373,15 +381,18 @@ def _table(results: dict, sizes: list[int], echo) -> None:
     for label, r in rows:
         ratio = r["overhead_ms_median"] / rtt if rtt and r["overhead_ms_median"] is not None else None
         echo(f"{label:>6} {r['ticks']:>5} {_fmt(r['wall_ms_median'], '7.1f')} {_fmt(r['sim_ms_median'], '6.1f')} "
-             f"{_fmt(r['plan_max_ms_median'], '8.1f')} "
-             f"{_fmt(r['overhead_ms_median'], '6.1f')} / {_fmt(r['overhead_ms_p95'], '5.1f')} {_fmt(rtt, '6.3f')} "
+             f"{_fmt(r['plan_max_ms_median'], '8.1f')} {_fmt(r.get('plan_cpu_max_ms_median'), '8.1f')} "
+             f"{_fmt(r['overhead_ms_median'], '6.1f')} / {_fmt(r['overhead_ms_p95'], '5.1f')} "
+             f"{_fmt(r.get('runtime_cpu_ms_median'), '6.1f')} {_fmt(rtt, '6.3f')} "
              f"{_fmt(ratio, '7.0f')} {_fmt(r['world_side_ms_median'], '6.1f')} {_fmt(r['robot_side_ms_median'], '6.1f')} "
              f"{_fmt(r['robot_cpu_ms_median'], '6.1f')} {_fmt(r['world_cpu_ms_median'], '6.1f')} {_fmt(r['shares_per_s'], '8.0f')} "
              f"{_fmt(r['broker_msgs_per_s'], '9.0f')} {_fmt(r['bytes_ratio'], '7.4f')} "
              f"{_fmt(r['map_bytes_ratio'], '7.4f')} {_fmt(r['rss_mb_max'], '7.0f')} {_fmt(r['pss_mb_mean'], '5.0f')}")
     echo("overhead = wall - sim - slowest plan = world side (wall - sim - slowest obs->decision span) + robots side "
          "(that span - planning); rb cpu: a robot's CPU per tick beyond planning (median robot); wd cpu: the world "
-         "loop's thread CPU per tick; bytes: (map + graph deltas) / full maps, map: map deltas only")
+         "loop's thread CPU per tick; plan cpu: the slowest plan's thread CPU; rt cpu: the world loop's CPU beyond "
+         "simulation + the busiest robot's beyond planning; bytes: (map + graph deltas) / full maps (each share "
+         "against the sender's whole belief in the same encoding), map: map deltas only")
     for key in ("overhead_4", "bytes_ratio", "rss_mb"):
         if key in results:
             v = results[key]
