@@ -296,7 +296,8 @@ class HierarchicalGraph:
         """Distance transform of the pool's frontier-free blocks, reused while they are unchanged
         (a tick's merges of several teammates' graphs all see the same belief)."""
         key = no_frontier.tobytes()
-        if self._frontier_dist is None or self._frontier_dist[0] != key:
+        cached = getattr(self, "_frontier_dist", None)  # (absent in a graph pickled before it existed)
+        if cached is None or cached[0] != key:
             self._frontier_dist = (key, cv2.distanceTransform(no_frontier, cv2.DIST_L2, 5))
         return self._frontier_dist[1]
 
