@@ -1,16 +1,13 @@
 """Zenoh sessions the way every runtime process opens them, and a polled inbox.
 
 Clients connect to one router with multicast scouting off, so every message passes the router and
-nothing else on the network joins in. Subscribers hand each sample to one bounded queue (the
-callback only enqueues: no Zenoh call, no decoding, never blocks); a process's own loop drains it
-through `Inbox.poll`, which wakes the moment a sample arrives (sleep-polling several channels cost
-up to 5 ms per hop, and a lockstep tick has four hops).
+nothing else on the network joins in. Subscribers receive into FIFO handler channels (no work in
+Zenoh's callback threads); a process's own loop drains them through `Inbox.poll`.
 """
 
 from __future__ import annotations
 
 import json
-import queue
 import socket
 import time
 from contextlib import contextmanager
@@ -20,7 +17,7 @@ import zenoh
 
 from ir2swarm import wire
 
-CHANNEL_CAPACITY = 4096  # samples an Inbox holds undrained; beyond that it drops (never blocks Zenoh)
+CHANNEL_CAPACITY = 4096  # messages per subscriber queue; a full queue back-pressures only that reader
 
 
 def session_config(mode: str = "client", connect: str | None = None, listen: str | None = None) -> zenoh.Config:
@@ -30,9 +27,6 @@ def session_config(mode: str = "client", connect: str | None = None, listen: str
     conf.insert_json5("mode", json.dumps(mode))
     conf.insert_json5("scouting/multicast/enabled", "false")
     conf.insert_json5("scouting/gossip/enabled", "false")
-    # no shared-memory transport: each process would map (and touch) a 16 MB pool for messages over
-    # 3 KB, RSS that buys nothing for the few-KB messages of a run through one loopback router
-    conf.insert_json5("transport/shared_memory/enabled", "false")
     if connect:
         conf.insert_json5("connect/endpoints", json.dumps([connect]))
     if listen:
@@ -69,52 +63,34 @@ def publisher(session: zenoh.Session, key: str):
 class Inbox:
     """Subscribers whose samples the owner's loop pulls: decoded, checked, deduplicated.
 
-    A sample that fails to decode is counted in `rejected` and dropped; it never raises. When the
-    owner falls `CHANNEL_CAPACITY` samples behind, newer samples are dropped and counted in
-    `overflowed` (the callback must not block Zenoh's threads)."""
+    A sample that fails to decode is counted in `rejected` and dropped; it never raises."""
 
     def __init__(self, session: zenoh.Session, keys: list[str], log=None):
-        self._queue: queue.SimpleQueue = queue.SimpleQueue()
-        self._subs = [session.declare_subscriber(k, self._enqueue) for k in keys]
+        self._subs = [session.declare_subscriber(k, zenoh.handlers.FifoChannel(CHANNEL_CAPACITY)) for k in keys]
         self._dedupe = wire.Deduper()
         self.rejected = 0
         self.duplicates = 0
-        self.overflowed = 0
         self._log = log
-
-    def _enqueue(self, sample) -> None:  # Zenoh's thread: enqueue only
-        if self._queue.qsize() >= CHANNEL_CAPACITY:
-            self.overflowed += 1
-            return
-        self._queue.put(sample)
 
     def drain(self) -> list[tuple[str, wire.Message]]:
         out = []
-        while True:
-            try:
-                sample = self._queue.get_nowait()
-            except queue.Empty:
-                return out
-            self._take(sample, out)
+        for sub in self._subs:
+            while (sample := sub.try_recv()) is not None:
+                msg = self._decode(sample)
+                if msg is not None:
+                    out.append((str(sample.key_expr), msg))
+        return out
 
     def poll(self, timeout: float) -> list[tuple[str, wire.Message]]:
         """Whatever arrived, waiting up to `timeout` seconds for the first message."""
         deadline = time.monotonic() + timeout
+        pause = 0.0002
         while True:
-            try:
-                sample = self._queue.get(timeout=max(deadline - time.monotonic(), 0.0))
-            except queue.Empty:
-                return []
-            out: list[tuple[str, wire.Message]] = []
-            self._take(sample, out)
-            out.extend(self.drain())
-            if out or time.monotonic() >= deadline:  # (a rejected or duplicate sample: wait on)
-                return out
-
-    def _take(self, sample, out: list) -> None:
-        msg = self._decode(sample)
-        if msg is not None:
-            out.append((str(sample.key_expr), msg))
+            got = self.drain()
+            if got or time.monotonic() >= deadline:
+                return got
+            time.sleep(pause)
+            pause = min(pause * 2, 0.005)
 
     def _decode(self, sample) -> wire.Message | None:
         try:
