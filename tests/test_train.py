@@ -153,3 +153,37 @@ def test_greedy_ir2_planner_is_deterministic(tmp_path):
     for key in ("distance", "explored", "steps"):
         assert a[key] == b[key]
     assert max(a["distance"]) > 0  # it moved
+
+
+def test_ctrl_c_checkpoints_and_stops(tmp_path):
+    """SIGINT mid-run: the trainer finishes the update in progress, checkpoints and exits."""
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    out = tmp_path / "run"
+    cfg = tmp_path / "long.yaml"
+    cfg.write_text(Path(SMOKE).read_text().replace("episodes: 2, updates_per_episode: 2, batch: 8",
+                                                   "episodes: 400, updates_per_episode: 2, batch: 8"))
+    proc = subprocess.Popen([sys.executable, "-m", "ir2swarm.cli", "train", "--config", str(cfg), "--out", str(out),
+                             "--quiet"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        deadline = time.monotonic() + 120
+        while time.monotonic() < deadline:  # wait for the first training episode in the log
+            log = out / "log.csv"
+            if log.exists() and sum(1 for line in log.read_text().splitlines() if ",bc," in line) >= 1:
+                break
+            time.sleep(0.2)
+        else:
+            raise AssertionError("no training episode within 120 s")
+        os.kill(proc.pid, signal.SIGINT)
+        proc.wait(timeout=60)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    assert proc.returncode == 0, proc.stderr
+    state = torch.load(out / "checkpoint.pt", weights_only=False)
+    assert 1 <= state["episode"] < 400

@@ -16,6 +16,7 @@ import csv
 import dataclasses
 import math
 import os
+import signal
 import subprocess
 import sys
 import time
@@ -287,17 +288,19 @@ class Trainer:
         next_index = self.episode
         last_ckpt = last_val = time.monotonic()
         stop_at = time.monotonic() + 60 * self.max_minutes if self.max_minutes else math.inf
+        self.stop_requested = False
+        previous = {sig: signal.signal(sig, self._request_stop) for sig in (signal.SIGINT, signal.SIGTERM)}
         try:
             pool.set_weights(self.policy)
             if self.val_reference is None and self.cfg.validation.episodes > 0:
                 self.val_reference = self.teacher_reference()
             if not self.last_val and self.cfg.validation.episodes > 0:
                 self.validate(pool)
-            while self.episode < self.total_episodes and time.monotonic() < stop_at:
+            while self.episode < self.total_episodes and time.monotonic() < stop_at and not self.stop_requested:
                 while pool.free and next_index < self.total_episodes:
                     pool.submit(self.rollout_spec(next_index))
                     next_index += 1
-                for result in pool.wait():
+                for result in pool.wait(timeout=1.0):  # wakes up to notice a stop request
                     # the actor gets its next episode before the learner trains on this one, so
                     # rollouts and updates overlap (the actor's weights lag by one episode)
                     while pool.ray and pool.free and next_index < self.total_episodes and time.monotonic() < stop_at:
@@ -315,14 +318,25 @@ class Trainer:
                 if time.monotonic() - last_ckpt >= 60 * self.cfg.checkpoint_minutes:
                     self.save()
                     last_ckpt = time.monotonic()
-            for result in pool.run_all([]):  # drain: nothing accepted is thrown away
-                self.ingest(result)
+            if not self.stop_requested:
+                for result in pool.run_all([]):  # drain the episodes in flight (a stop request drops them)
+                    self.ingest(result)
         finally:
+            for sig, handler in previous.items():
+                signal.signal(sig, handler)
             self.save()
             pool.close()
             if self.progress:
                 sys.stderr.write("\n")
         return {"episodes": self.episode, "updates": self.updates, "wall_s": self.wall(), **self.last_val}
+
+    def _request_stop(self, signum, frame) -> None:
+        """Ctrl-C / SIGTERM: finish the update in progress, checkpoint and stop (a second one kills)."""
+        if self.stop_requested:
+            raise KeyboardInterrupt
+        self.stop_requested = True
+        if self.progress:
+            sys.stderr.write("\nstopping: checkpointing after the current update (again to abort)\n")
 
     def rollout_spec(self, index: int) -> dict:
         spec = episode_spec(self.cfg, index, self.folder_files)
