@@ -28,6 +28,7 @@ from ir2swarm.runtime.defaults import DEFAULT_PLANNER
 from ir2swarm.runtime.seeds import episode_seed_for_run
 from ir2swarm.runtime.session import Inbox, client_session, publisher
 from ir2swarm.sim import TeammateRecord, hop_records
+from robot_agent.resync import ResyncClient
 from robot_agent.sharing import BeliefSharing, whole_belief_size
 
 ROLE = "robot"
@@ -83,7 +84,7 @@ class Agent:
         self.obs_tick = -1  # tick of the observation being worked on
         self.decided_tick = -1
         self.shares: dict[int, list[wire.Message]] = {}
-        self.queries: list = []  # pending resync gets: (sender, handler)
+        self.resyncs: ResyncClient | None = None  # our resync queries to teammates (after start)
         self.stats = {"shares_sent": 0, "shares_received": 0, "map_delta": 0, "graph_delta": 0,
                       "full_map_equivalent": 0, "resync_requests": 0, "resyncs": 0, "resync_refused": 0}
         self.plan_ms: list[float] = []
@@ -116,7 +117,8 @@ class Agent:
                     self.handle(key, msg)
                 while (query := resync_q.try_recv()) is not None:
                     self.answer_resync(query)
-                self.poll_resyncs()
+                if self.resyncs is not None:
+                    self.resyncs.poll()
                 while (sample := lv.try_recv()) is not None:
                     if sample.kind == zenoh.SampleKind.PUT:
                         world_seen = True
@@ -164,6 +166,9 @@ class Agent:
         shape = tuple(start["shape"])
         self.belief = Belief(shape)
         self.sharing = BeliefSharing(self.belief)
+        self.resyncs = ResyncClient(lambda: self.session, self.keys, self.id, self.sharing, self.stats, self.cfg.runtime.tick_timeout,
+                                    on_bad=self.bad_resync,
+                                    on_refused=lambda j, err: self.log(f"robot {j} refused a resync: {err}"))
         self.planner = team_planner(self.planner_name, self.id, self.n, shape, self.cfg, self.seed)
         starts = np.asarray(start["starts"], dtype=np.int32)
         # the relative start positions are known to everybody (as in the simulator's reset)
@@ -207,7 +212,7 @@ class Agent:
                 delta = wire.belief_delta(m.body)
                 if not self.sharing.incoming(j, delta):
                     gaps = True
-                    self.request_resync(j)
+                    self.resyncs.request(j)
             except (wire.WireError, ValueError) as exc:
                 self.inbox.rejected += 1
                 self.log(f"dropped a share from robot {j}: {exc}")
@@ -271,38 +276,9 @@ class Agent:
             self.recorder.robot_graph(self.id, g.xy, edges, route)
 
     # -- resync ----------------------------------------------------------------------------------
-    def request_resync(self, j: int) -> None:
-        since = self.sharing.resync_from(j)
-        handler = self.session.get(f"{self.keys.resync(j)}?since={since};from={self.id}",
-                                   zenoh.handlers.FifoChannel(4), timeout=self.cfg.runtime.tick_timeout)
-        self.queries.append((j, handler))
-        self.stats["resync_requests"] += 1
-
-    def poll_resyncs(self) -> None:
-        keep = []
-        for j, handler in self.queries:
-            try:
-                reply = handler.try_recv()
-            except Exception:  # the query finished without a reply (timed out)
-                continue
-            if reply is None:
-                keep.append((j, handler))
-                continue
-            if reply.ok is None:
-                self.stats["resync_refused"] += 1
-                err = reply.err.payload.to_bytes().decode(errors="replace") if reply.err is not None else "?"
-                self.log(f"robot {j} refused a resync: {err}")
-                continue
-            try:
-                msg = wire.decode(reply.ok.payload.to_bytes())
-                if msg.kind != "resync" or msg.sender != f"robot/{j}":
-                    raise wire.WireError(f"unexpected {msg.kind} from {msg.sender}")
-                self.sharing.apply_resync(j, wire.belief_delta(msg.body))
-                self.stats["resyncs"] += 1
-            except (wire.WireError, ValueError) as exc:
-                self.inbox.rejected += 1
-                self.log(f"bad resync from robot {j}: {exc}")
-        self.queries = keep
+    def bad_resync(self, j: int, why: str) -> None:
+        self.inbox.rejected += 1
+        self.log(why)
 
     def answer_resync(self, query) -> None:
         """Serve a teammate's resync, but only over the radio we have now: to a connected teammate."""

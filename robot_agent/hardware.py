@@ -41,6 +41,7 @@ from ir2swarm.planners.base import RobotView
 from ir2swarm.runtime import process
 from ir2swarm.runtime.defaults import DEFAULT_PLANNER
 from ir2swarm.sim import TeammateRecord, hop_records
+from robot_agent.resync import ResyncClient
 from robot_agent.sharing import BeliefSharing
 
 ROLE = "robot"
@@ -281,12 +282,13 @@ class HardwareRobot:
         self.grids = 0
         self.last_decision = -math.inf
         self.last_share = -math.inf
-        self.queries: list = []
         self.plan_ms: list[float] = []
         self.stats = {"decisions": 0, "goals_sent": 0, "goals_reached": 0, "goals_timed_out": 0, "no_target": 0,
                       "poses": 0, "rejected_pose": 0, "rejected_grid": 0, "rejected_share": 0, "planner_errors": 0,
                       "shares_sent": 0, "beacons_sent": 0, "shares_received": 0, "map_delta": 0, "graph_delta": 0,
                       "resync_requests": 0, "resyncs": 0, "resync_refused": 0}
+        self.resyncs = ResyncClient(lambda: self.session, self.keys, self.id, self.sharing, self.stats,
+                                    cfg.decision.link_timeout_s, on_bad=lambda j, why: self.reject("share", why))
         self.stop_reason: str | None = None
 
     def log(self, msg: str) -> None:
@@ -360,7 +362,7 @@ class HardwareRobot:
         self.last_heard[j] = now
         self.stats["shares_received"] += 1
         if gap:
-            self.request_resync(j)
+            self.resyncs.request(j)
         if self.position is not None:  # information hopping, the simulator's rule, over {us, j}
             hop_records(sorted((self.id, j)), {self.id: self.own_record(now), j: record},
                         {self.id: self.teammates, j: table}, self.n)
@@ -448,38 +450,6 @@ class HardwareRobot:
             self.stats["map_delta"] += len(belief)
             self.stats["graph_delta"] += graph_bytes
 
-    def request_resync(self, j: int) -> None:
-        import zenoh
-
-        since = self.sharing.resync_from(j)
-        handler = self.session.get(f"{self.keys.resync(j)}?since={since};from={self.id}",
-                                   zenoh.handlers.FifoChannel(4), timeout=self.cfg.decision.link_timeout_s)
-        self.queries.append((j, handler))
-        self.stats["resync_requests"] += 1
-
-    def poll_resyncs(self) -> None:
-        keep = []
-        for j, handler in self.queries:
-            try:
-                reply = handler.try_recv()
-            except Exception:  # the query ended without a reply (timed out)
-                continue
-            if reply is None:
-                keep.append((j, handler))
-                continue
-            if reply.ok is None:
-                self.stats["resync_refused"] += 1
-                continue
-            try:
-                msg = wire.decode(reply.ok.payload.to_bytes())
-                if msg.kind != "resync" or msg.sender != f"{ROLE}/{j}":
-                    raise wire.WireError(f"unexpected {msg.kind} from {msg.sender}")
-                self.sharing.apply_resync(j, wire.belief_delta(msg.body))
-                self.stats["resyncs"] += 1
-            except (wire.WireError, ValueError) as exc:
-                self.reject("share", f"bad resync from robot {j}: {exc}")
-        self.queries = keep
-
     def answer_resync(self, query, now: float) -> None:
         """A teammate's resync, answered only while we hear it (the radio is up both ways)."""
         try:
@@ -519,7 +489,7 @@ class HardwareRobot:
                 now = time.monotonic()
                 while (query := resync_q.try_recv()) is not None:
                     self.answer_resync(query, now)
-                self.poll_resyncs()
+                self.resyncs.poll()
                 if self.wants_decision(now):
                     self.decide(now)
                 if now - self.last_share >= self.cfg.decision.share_every_s:
