@@ -56,8 +56,6 @@ class IR2Planner(GraphPlanner):
             raise ConfigError(f"planner.map_surplus: expected model, on or off, got {self.knobs['map_surplus']!r}")
         self._policy = policy  # injected by training; else loaded lazily from the model file
         self.model_meta: dict = {}
-        self.last: Prepared | None = None
-        self.last_slot: int | None = None
 
     @property
     def policy(self):
@@ -88,11 +86,9 @@ class IR2Planner(GraphPlanner):
         if len(g) == 0:
             return None
         obs = keeper.observation(view, self.obs_params, map_surplus=self.map_surplus)
-        self.last = Prepared(g, obs, from_observation(obs))
-        return self.last
+        return Prepared(g, obs, from_observation(obs))
 
     def act(self, view: RobotView, prep: Prepared | None, slot: int) -> Decision:
-        self.last_slot = slot
         if prep is None:
             return Decision(None)
         node = int(prep.obs.neighbor_indices[slot])

@@ -100,7 +100,6 @@ class SwarmEnv:
             if use_teacher[i]:
                 d = self.teacher_decisions[i]
                 slot = self.labels[i]
-                self.students[i].last_slot = slot
             else:
                 slot = int(slots[i])
                 d = self.students[i].act(self.views[i], prep, slot)
