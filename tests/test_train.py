@@ -121,7 +121,7 @@ def test_smoke_training_learns_checkpoints_and_resumes_identically(tmp_path):
         assert torch.equal(v, resumed.sac.critic.state_dict()[k])
     assert resumed.episode == trainer.episode and resumed.updates == trainer.updates
     assert resumed.rng.bit_generator.state == trainer.rng.bit_generator.state
-    assert float(resumed.sac.log_alpha) == float(trainer.sac.log_alpha)
+    assert resumed.sac.log_alpha.item() == trainer.sac.log_alpha.item()
     assert resumed.bc.opt.state_dict()["state"].keys() == trainer.bc.opt.state_dict()["state"].keys()
 
     # a longer budget continues the same log from where it stopped
