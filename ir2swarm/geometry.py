@@ -55,3 +55,27 @@ def segments_clear(free: np.ndarray, a: np.ndarray, b: np.ndarray, conservative:
     else:
         ok = flat_free[major + np.floor(offset + t * slope).astype(np.int64) * minor_stride]
     return ok.all(axis=1)
+
+
+def grid_edges(free: np.ndarray, corner_cutting: bool) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The 8-connected grid over free cells, each undirected edge once: (flat, index, rows, cols, weights).
+
+    flat: flat indices of the free cells; index: flat cell -> node number (-1 where blocked);
+    rows, cols: node numbers of each edge; weights: 1 or sqrt(2). corner_cutting=False lets a
+    diagonal step through only when both side cells are free (as graph edges and motion require)."""
+    h, w = free.shape
+    flat = np.flatnonzero(free)
+    index = np.full(free.size, -1, dtype=np.int64)
+    index[flat] = np.arange(len(flat))
+    ys, xs = np.divmod(flat, w)
+    rows, cols, weights = [], [], []
+    for dy, dx, step in ((0, 1, 1.0), (1, 0, 1.0), (1, 1, float(np.sqrt(2.0))), (1, -1, float(np.sqrt(2.0)))):
+        ny, nx = ys + dy, xs + dx
+        ok = (ny < h) & (nx >= 0) & (nx < w)
+        ok[ok] = free[ny[ok], nx[ok]]
+        if dy and dx and not corner_cutting:
+            ok[ok] = free[ys[ok] + dy, xs[ok]] & free[ys[ok], xs[ok] + dx]
+        rows.append(index[flat[ok]])
+        cols.append(index[ny[ok] * w + nx[ok]])
+        weights.append(np.full(int(ok.sum()), step))
+    return flat, index, np.concatenate(rows), np.concatenate(cols), np.concatenate(weights)

@@ -17,7 +17,8 @@ import numpy as np
 from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import dijkstra
 
-SQRT2 = float(np.sqrt(2.0))
+from ir2swarm.geometry import grid_edges
+
 
 
 def geodesic_from(free: np.ndarray, sources: np.ndarray) -> np.ndarray:
@@ -30,19 +31,7 @@ def geodesic_from(free: np.ndarray, sources: np.ndarray) -> np.ndarray:
     out = np.full((h, w), np.inf)
     if not src.any():
         return out
-    flat = np.flatnonzero(free)
-    index = np.full(free.size, -1, dtype=np.int64)
-    index[flat] = np.arange(len(flat))
-    ys, xs = np.divmod(flat, w)
-    rows, cols, weights = [], [], []
-    for dy, dx, step in ((0, 1, 1.0), (1, 0, 1.0), (1, 1, SQRT2), (1, -1, SQRT2)):
-        ny, nx = ys + dy, xs + dx
-        ok = (ny < h) & (nx >= 0) & (nx < w)
-        ok[ok] = free[ny[ok], nx[ok]]
-        rows.append(index[flat[ok]])
-        cols.append(index[ny[ok] * w + nx[ok]])
-        weights.append(np.full(int(ok.sum()), step))
-    r, c, wt = np.concatenate(rows), np.concatenate(cols), np.concatenate(weights)
+    flat, index, r, c, wt = grid_edges(free, corner_cutting=True)
     graph = csr_matrix((wt, (r, c)), shape=(len(flat), len(flat)))
     dist = dijkstra(graph, directed=False, indices=index[np.flatnonzero(src)], min_only=True)
     out.reshape(-1)[flat] = dist

@@ -14,12 +14,12 @@ from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import dijkstra
 
 from ir2swarm.belief import FREE
+from ir2swarm.geometry import grid_edges
 from ir2swarm.graph import CombinedGraph, GraphParams, HierarchicalGraph, segments_clear
 from ir2swarm.graph.combined import walk as path_nodes  # node indices source -> goal ([] if unreachable)
 from ir2swarm.observation import contradicted_teammates
 from ir2swarm.planners.base import Planner, RobotView, check_params
 
-SQRT2 = float(np.sqrt(2.0))
 HOP_SLACK = 1.25  # a leg up to this many hops long is driven in one move (no stub hops)
 
 # Knobs every graph planner accepts (merged into each planner's DEFAULTS).
@@ -234,25 +234,11 @@ def grid_path_to_nearest(belief, start, targets: np.ndarray | None = None) -> np
     (default: the frontier). (L, 2) xy cells, or None when no target is reachable. Costs one
     Dijkstra over the free cells: meant for rare fallbacks, not every decision."""
     free = belief.grid == FREE
-    h, w = free.shape
+    w = free.shape[1]
     target_mask = belief.frontier if targets is None else targets
     if not target_mask.any():
         return None
-    ids = np.full(free.size, -1, dtype=np.int64)
-    flat_free = np.flatnonzero(free)
-    ids[flat_free] = np.arange(len(flat_free))
-    ys, xs = np.divmod(flat_free, w)
-    rows, cols, weights = [], [], []
-    for dy, dx, wgt in ((0, 1, 1.0), (1, 0, 1.0), (1, 1, SQRT2), (1, -1, SQRT2)):
-        ny, nx = ys + dy, xs + dx
-        ok = (ny < h) & (nx >= 0) & (nx < w)
-        ok[ok] = free[ny[ok], nx[ok]]
-        if dy and dx:  # no corner cutting: a diagonal step needs both side cells free (as edges do)
-            ok[ok] = free[ys[ok] + dy, xs[ok]] & free[ys[ok], xs[ok] + dx]
-        rows.append(ids[flat_free[ok]])
-        cols.append(ids[ny[ok] * w + nx[ok]])
-        weights.append(np.full(int(ok.sum()), wgt))
-    r, c, wv = np.concatenate(rows), np.concatenate(cols), np.concatenate(weights)
+    flat_free, ids, r, c, wv = grid_edges(free, corner_cutting=False)
     n = len(flat_free)
     graph = csr_matrix((np.concatenate([wv, wv]), (np.concatenate([r, c]), np.concatenate([c, r]))), shape=(n, n))
     sx, sy = int(start[0]), int(start[1])
