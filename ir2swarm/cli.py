@@ -6,6 +6,7 @@ import argparse
 import sys
 
 from ir2swarm import __version__
+from ir2swarm.cliargs import ArgumentParser, non_negative_int, output_file, positive_int
 
 
 def _bench(args: argparse.Namespace) -> int:
@@ -62,7 +63,7 @@ def _view(args: argparse.Namespace) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    parser = ArgumentParser(
         prog="ir2swarm", description="Multi-robot exploration under sparse, intermittent connectivity (IR2)."
     )
     parser.add_argument("--version", action="version", version=f"ir2swarm {__version__}")
@@ -73,12 +74,13 @@ def build_parser() -> argparse.ArgumentParser:
     maps_cli.register(sub)
 
     bench = sub.add_parser("bench", help="time the hot paths against naive references in the same run")
-    bench.add_argument("suite", choices=["core", "plan", "policy", "runtime"])
-    bench.add_argument("--json", metavar="FILE", help="also write the figures as JSON")
-    bench.add_argument("--seed", type=int, default=0)
+    bench.add_argument("suite", choices=["core", "plan", "policy", "runtime"], help="which figures to measure")
+    bench.add_argument("--json", metavar="FILE", type=output_file,
+                       help="also write the figures as JSON; checked before the run (default: print only)")
+    bench.add_argument("--seed", type=non_negative_int, default=0, help="seed of the generated maps and inputs")
     bench.add_argument("--ray", action="store_true", help="policy: also time rollouts on 1 and 2 Ray workers")
-    bench.add_argument("--robots", type=int, nargs="+", metavar="N", help="runtime: team sizes (default: 4 8 16)")
-    bench.add_argument("--steps", type=int, default=40, help="runtime: lockstep ticks per launch")
+    bench.add_argument("--robots", type=positive_int, nargs="+", metavar="N", help="runtime: team sizes (default: 4 8 16)")
+    bench.add_argument("--steps", type=positive_int, default=40, help="runtime: lockstep ticks per launch")
     bench.add_argument("--planner", default="pursuit",
                        help="runtime: planner of the timed launches (memory with the policy: one more ir2 launch)")
     bench.set_defaults(func=_bench)
@@ -107,7 +109,10 @@ def main(argv: list[str] | None = None) -> int:
     from ir2swarm.policy import ModelError
 
     parser = build_parser()
-    args = parser.parse_args(argv)
+    try:
+        args = parser.parse_args(argv)
+    except SystemExit as exc:  # --help, --version, or bad flags (their one line is printed): a code to return
+        return 0 if exc.code is None else exc.code if isinstance(exc.code, int) else 2
     if not getattr(args, "func", None):
         parser.print_help()
         return 2

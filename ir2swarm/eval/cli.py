@@ -4,9 +4,15 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
+import sys
+import tempfile
 from pathlib import Path
 
-from ir2swarm.config import load_config
+from ir2swarm.cliargs import (existing_dir, existing_file, non_negative_int, output_file, png_file,
+                              positive_float, positive_int)
+from ir2swarm.config import Config, load_config
+from ir2swarm.maps import KINDS
 
 PLANNERS = ("nearest", "pursuit", "preplanned", "ir2")
 
@@ -36,12 +42,33 @@ def run_eval_command(args: argparse.Namespace) -> int:
     result = run_eval(cfg, progress=not args.no_progress)
     if args.label:
         result["label"] = args.label
-    print(format_table(comparison_rows([(args.label or cfg.eval.planner, result)])))
+    if result["episodes"]:
+        print(format_table(comparison_rows([(args.label or cfg.eval.planner, result)])))
+    code = 0
+    if result["interrupted"]:
+        print(f"interrupted: {len(result['episodes'])} of {result['episodes_planned']} episodes finished",
+              file=sys.stderr)
+        code = 130
     if args.json:
-        out = Path(args.json)
+        code = _write_result(result, Path(args.json)) or code
+    return code
+
+
+def _write_result(result: dict, out: Path) -> int:
+    """Write atomically; where that fails after the run, keep the results in a temporary file."""
+    text = json.dumps(result, indent=1)
+    try:
         out.parent.mkdir(parents=True, exist_ok=True)
-        out.write_text(json.dumps(result, indent=1))
-        print(f"wrote {out}")
+        tmp = out.with_name(out.name + ".tmp")
+        tmp.write_text(text)
+        tmp.replace(out)
+    except OSError as exc:
+        fd, rescue = tempfile.mkstemp(prefix="ir2swarm-eval-", suffix=".json")
+        with os.fdopen(fd, "w") as f:
+            f.write(text)
+        print(f"error: cannot write {out} ({exc.strerror or exc}); results saved to {rescue}", file=sys.stderr)
+        return 1
+    print(f"wrote {out}" + (" (partial: interrupted)" if result.get("interrupted") else ""))
     return 0
 
 
@@ -49,37 +76,52 @@ def run_compare_command(args: argparse.Namespace) -> int:
     from ir2swarm.eval.compare import comparison_rows, format_table, label_of, write_chart
     from ir2swarm.eval.harness import load_result
 
-    results = [(label_of(load_result(p), p), load_result(p)) for p in args.files]
+    loaded = [(p, load_result(p)) for p in args.files]
+    results = [(label_of(res, p), res) for p, res in loaded]
     print(format_table(comparison_rows(results)))
-    png = args.png or str(Path(args.files[0]).with_name("compare.png"))
-    write_chart(results, png)
-    print(f"wrote {png}")
+    if args.png:
+        write_chart(results, args.png)
+        print(f"wrote {args.png}")
     return 0
 
 
 def register(subparsers) -> None:
-    ev = subparsers.add_parser("eval", help="evaluate a planner over many episodes; `eval compare` tabulates results")
-    ev.add_argument("--planner", choices=PLANNERS)
+    ev = subparsers.add_parser(
+        "eval", help="evaluate a planner over many episodes; `eval compare` tabulates results",
+        description="Evaluate a planner over many episodes. Unset flags take the --config preset's value, "
+                    "else the built-in default (configs/default.yaml). Ctrl-C stops at once: the finished "
+                    "episodes are written to --json marked \"interrupted\": true, exit code 130.")
+    d = Config()
+    ev.add_argument("--planner", choices=PLANNERS, help=f"planner of every robot (default: {d.eval.planner})")
     src = ev.add_mutually_exclusive_group()
-    src.add_argument("--maps", metavar="DIR", help="folder of maps (PNG, ROS YAML, .npy)")
-    src.add_argument("--kind", help="generate maps of this kind (simple, corridor, hybrid, complex)")
-    ev.add_argument("--episodes", type=int)
-    ev.add_argument("--robots", type=int)
-    ev.add_argument("--max-steps", type=int)
-    ev.add_argument("--comms", choices=["signal", "proximity"])
-    ev.add_argument("--comms-range", type=float, help="proximity range in cells")
-    ev.add_argument("--seed", type=int)
-    ev.add_argument("--workers", type=int)
-    ev.add_argument("--config", metavar="YAML", help="preset, e.g. configs/paper-hybrid.yaml; flags override it")
-    ev.add_argument("--checkpoint", metavar="FILE", help="model for --planner ir2 (default: models/ir2.pt)")
-    ev.add_argument("--json", metavar="OUT.json")
-    ev.add_argument("--label", help="name of this run in comparison tables")
-    ev.add_argument("--no-progress", action="store_true")
+    src.add_argument("--maps", metavar="DIR", type=existing_dir,
+                     help="folder of maps (PNG, ROS YAML, .npy); one of --maps or --kind is needed")
+    src.add_argument("--kind", choices=KINDS, help="generate one map of this kind per episode")
+    ev.add_argument("--episodes", type=positive_int, help=f"number of episodes (default: {d.eval.episodes})")
+    ev.add_argument("--robots", type=positive_int, help=f"team size (default: {d.sim.n_robots})")
+    ev.add_argument("--max-steps", type=positive_int, help=f"step budget per episode (default: {d.sim.max_steps})")
+    ev.add_argument("--comms", choices=["signal", "proximity"],
+                    help=f"communication model (default: {d.comms.model})")
+    ev.add_argument("--comms-range", type=positive_float, metavar="CELLS",
+                    help=f"proximity model's link range in cells (default: {d.comms.range:g})")
+    ev.add_argument("--seed", type=non_negative_int,
+                    help=f"base seed; episode i's map and seed derive from (seed, i) (default: {d.eval.seed})")
+    ev.add_argument("--workers", type=positive_int,
+                    help=f"parallel worker processes; results do not depend on it (default: {d.eval.workers})")
+    ev.add_argument("--config", metavar="YAML", type=existing_file,
+                    help="preset, e.g. configs/paper-hybrid.yaml; flags override it (default: none, built-in values)")
+    ev.add_argument("--checkpoint", metavar="FILE",
+                    help="model for --planner ir2 (default: models/ir2.pt)")
+    ev.add_argument("--json", metavar="OUT.json", type=output_file,
+                    help="write the summary and every episode here; checked before the run (default: table only)")
+    ev.add_argument("--label", help="name of this run in comparison tables (default: the planner's name)")
+    ev.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
     ev.set_defaults(func=run_eval_command)
     sub = ev.add_subparsers(dest="eval_command", metavar="compare")
-    cmp_ = sub.add_parser("compare", help="side-by-side table and PNG chart of evaluation JSONs")
-    cmp_.add_argument("files", nargs="+")
-    cmp_.add_argument("--png", metavar="OUT.png")
+    cmp_ = sub.add_parser("compare", help="side-by-side table (and with --png a chart) of evaluation JSONs",
+                          description="Print a side-by-side table of evaluation JSONs. A chart is drawn only "
+                                      "when --png names its file; nothing else is written.")
+    cmp_.add_argument("files", nargs="+", metavar="RESULT.json", help="outputs of `ir2swarm eval --json`")
+    cmp_.add_argument("--png", metavar="OUT.png", type=png_file,
+                      help="also draw a bar chart into this file, replacing it if it exists (default: no chart)")
     cmp_.set_defaults(func=run_compare_command)
-
-

@@ -1,15 +1,18 @@
 """Evaluation harness: a batch of episodes, in parallel across processes, deterministic for a seed.
 
 Each episode gets its own map and seed derived from (seed, episode index) alone, and results are
-ordered by index, so the JSON is identical for any number of workers.
+ordered by index, so the JSON is identical for any number of workers. Ctrl-C (or SIGTERM) stops the
+batch at once and keeps the episodes that finished, marked `"interrupted": true`.
 """
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
+import signal
 import statistics
 import sys
-from concurrent.futures import ProcessPoolExecutor, as_completed
+import threading
 from multiprocessing import get_context
 from pathlib import Path
 
@@ -88,27 +91,94 @@ def check_planner_ready(cfg: Config) -> None:
         load_model(planner_params(cfg, "ir2").get("checkpoint") or None)
 
 
+def check_eval_config(cfg: Config) -> None:
+    """Range checks of the values an evaluation reads, whether they came from flags or a YAML."""
+    s, c, ev = cfg.sim, cfg.comms, cfg.eval
+    for key, value, ok, rule in [("sim.n_robots", s.n_robots, s.n_robots >= 1, ">= 1"),
+                                 ("sim.max_steps", s.max_steps, s.max_steps >= 1, ">= 1"),
+                                 ("comms.range", c.range, c.range > 0, "> 0"),
+                                 ("eval.seed", ev.seed, ev.seed >= 0, ">= 0"),
+                                 ("eval.workers", ev.workers, ev.workers >= 1, ">= 1")]:
+        if not ok:
+            raise ConfigError(f"{key}: must be {rule}, got {value}")
+
+
 def run_eval(cfg: Config, progress: bool = True) -> dict:
+    """Run every episode; on Ctrl-C (or SIGTERM) stop at once and return the finished ones,
+    marked `"interrupted": true` (queued episodes are dropped, running workers terminated)."""
+    check_eval_config(cfg)
     specs = episode_specs(cfg)
     check_planner_ready(cfg)
     cfg_dict = dataclasses.asdict(cfg)
-    workers = max(1, min(cfg.eval.workers, len(specs)))
+    workers = min(cfg.eval.workers, len(specs))
     results: list[dict] = []
     bar = _progress(len(specs), f"{cfg.eval.planner}", progress)
-    if workers == 1:
-        for spec in specs:
-            results.append(_run_spec(spec, cfg_dict))
-            bar.update(1)
-    else:
-        # spawn: no inherited locks or threads (torch, OpenCV) in the workers
-        with ProcessPoolExecutor(workers, mp_context=get_context("spawn")) as pool:
-            futures = [pool.submit(_run_spec, spec, cfg_dict) for spec in specs]
-            for fut in as_completed(futures):
-                results.append(fut.result())
-                bar.update(1)
-    bar.close()
+    interrupted = False
+    try:
+        with _sigterm_interrupts():
+            if workers == 1:
+                for spec in specs:
+                    results.append(_run_spec(spec, cfg_dict))
+                    bar.update(1)
+            else:
+                _run_in_pool(specs, cfg_dict, workers, results, bar)
+    except KeyboardInterrupt:
+        interrupted = True
+    finally:
+        bar.close()
     results.sort(key=lambda e: e["index"])
-    return {"planner": cfg.eval.planner, "config": cfg_dict, "summary": summarize(results), "episodes": results}
+    return {"planner": cfg.eval.planner, "config": cfg_dict, "interrupted": interrupted,
+            "episodes_planned": len(specs), "summary": summarize(results), "episodes": results}
+
+
+def _run_spec_args(args: tuple[dict, dict]) -> dict:
+    return _run_spec(*args)
+
+
+def _worker_init() -> None:
+    # the terminal's Ctrl-C reaches the whole process group: only the parent acts on it
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
+
+
+def _run_in_pool(specs: list[dict], cfg_dict: dict, workers: int, results: list[dict], bar) -> None:
+    """Episodes on `workers` spawned processes (no inherited locks or threads from torch or OpenCV).
+    SIGINT is blocked while the pool starts, so a worker never sees it before it ignores it; the
+    parent terminates the pool on any exit but the normal one."""
+    old_mask = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+    try:
+        pool = get_context("spawn").Pool(workers, initializer=_worker_init)
+    except BaseException:
+        signal.pthread_sigmask(signal.SIG_SETMASK, old_mask)
+        raise
+    try:
+        signal.pthread_sigmask(signal.SIG_SETMASK, old_mask)  # a Ctrl-C that came meanwhile lands here
+        for result in pool.imap_unordered(_run_spec_args, [(spec, cfg_dict) for spec in specs]):
+            results.append(result)
+            bar.update(1)
+        pool.close()
+    except BaseException:
+        pool.terminate()
+        raise
+    finally:
+        pool.join()
+
+
+@contextlib.contextmanager
+def _sigterm_interrupts():
+    """SIGTERM (a scheduler's stop) ends the run like Ctrl-C: the finished episodes are kept."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+
+    def interrupt(*_args):
+        raise KeyboardInterrupt
+
+    old = signal.signal(signal.SIGTERM, interrupt)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, old)
 
 
 class _NoBar:
