@@ -9,6 +9,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+from ir2swarm.cliargs import existing_file, non_negative_int, output_dir, output_file, positive_int
 from ir2swarm.maps.generate import KINDS, generate
 from ir2swarm.maps.io import load_map, save_png
 from ir2swarm.maps.types import MapError
@@ -28,15 +29,17 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     sub = maps.add_subparsers(dest="maps_command")
 
     gen = sub.add_parser("generate", help="write img_1.png .. img_N.png in the paper's encoding")
-    gen.add_argument("--kind", choices=KINDS, required=True)
-    gen.add_argument("--count", type=int, default=1)
-    gen.add_argument("--seed", type=int, default=0)
-    gen.add_argument("--out", type=Path, required=True, help="output folder")
+    gen.add_argument("--kind", choices=KINDS, required=True, help="map generator; required")
+    gen.add_argument("--count", type=positive_int, default=1, help="number of maps")
+    gen.add_argument("--seed", type=non_negative_int, default=0, help="set seed; map i derives from (seed, i)")
+    gen.add_argument("--out", type=output_dir, required=True, metavar="DIR",
+                     help="output folder, created if missing (existing img_*.png are replaced); required")
     gen.set_defaults(func=_generate)
 
     show = sub.add_parser("show", help="write a colour preview of a map file")
-    show.add_argument("file", type=Path)
-    show.add_argument("--out", type=Path, required=True, help="preview image (.png)")
+    show.add_argument("file", type=existing_file, help="map file (PNG, ROS YAML, .npy)")
+    show.add_argument("--out", type=output_file, required=True, metavar="IMAGE",
+                      help="preview image (.png, or another suffix OpenCV writes); required")
     show.set_defaults(func=_show)
 
 
@@ -46,11 +49,10 @@ def _fail(msg: str) -> int:
 
 
 def _generate(args: argparse.Namespace) -> int:
-    if args.count < 1 or args.seed < 0:
-        return _fail("--count must be >= 1 and --seed >= 0")
+    out = Path(args.out)
     try:
         for i in range(1, args.count + 1):
-            save_png(generate(args.kind, map_seed(args.seed, i)), args.out / f"img_{i}.png")
+            save_png(generate(args.kind, map_seed(args.seed, i)), out / f"img_{i}.png")
     except (MapError, OSError) as e:
         return _fail(str(e))
     print(f"wrote {args.count} {args.kind} maps to {args.out}")
@@ -58,6 +60,7 @@ def _generate(args: argparse.Namespace) -> int:
 
 
 def _show(args: argparse.Namespace) -> int:
+    out = Path(args.out)
     try:
         gt = load_map(args.file)
         img = np.empty((*gt.shape, 3), np.uint8)
@@ -65,13 +68,13 @@ def _show(args: argparse.Namespace) -> int:
         img[gt.free] = _FREE
         x0, y0, x1, y1 = gt.start
         img[y0:y1, x0:x1][gt.free[y0:y1, x0:x1]] = _START
-        ok, buf = cv2.imencode(args.out.suffix or ".png", img)
+        ok, buf = cv2.imencode(out.suffix or ".png", img)
         if not ok:
-            raise MapError(f"{args.out}: cannot encode a preview with suffix {args.out.suffix!r}")
-        args.out.parent.mkdir(parents=True, exist_ok=True)
-        args.out.write_bytes(buf.tobytes())
+            raise MapError(f"{out}: cannot encode a preview with suffix {out.suffix!r}")
+        out.parent.mkdir(parents=True, exist_ok=True)
+        out.write_bytes(buf.tobytes())
     except cv2.error:
-        return _fail(f"{args.out}: unsupported preview format {args.out.suffix!r}")
+        return _fail(f"{out}: unsupported preview format {out.suffix!r}")
     except (MapError, OSError) as e:
         return _fail(str(e))
     print(f"{gt.name}: {gt.shape[1]}x{gt.shape[0]}, {gt.free_count} free cells, start {gt.start}")
