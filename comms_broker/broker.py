@@ -29,7 +29,9 @@ _DST = struct.Struct("<I")
 
 
 def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="python -m comms_broker", description=__doc__.splitlines()[0])
+    from ir2swarm.cliargs import ArgumentParser
+
+    p = ArgumentParser(prog="python -m comms_broker", description=__doc__.splitlines()[0])
     process.add_common_args(p)
     p.add_argument("--realtime", action="store_true", help="forward at once with the latest links (no lockstep)")
     return p

@@ -35,9 +35,11 @@ ROLE = "robot"
 
 
 def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="python -m robot_agent", description=__doc__.splitlines()[0])
+    from ir2swarm.cliargs import ArgumentParser, non_negative_int
+
+    p = ArgumentParser(prog="python -m robot_agent", description=__doc__.splitlines()[0])
     process.add_common_args(p)
-    p.add_argument("--id", type=int, required=True, help="robot id (0 .. n-1)")
+    p.add_argument("--id", type=non_negative_int, required=True, help="robot id (0 .. n-1); required")
     p.add_argument("--planner", default=DEFAULT_PLANNER, help=f"one of {', '.join(sorted(REGISTRY))}")
     p.add_argument("--live", action="store_true", help="also stream the recording to a Rerun viewer")
     p.add_argument("--realtime", action="store_true", help="decide on each observation (the world free-runs)")

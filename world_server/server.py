@@ -28,15 +28,18 @@ ROLE = "world"
 
 
 def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="python -m world_server", description=__doc__.splitlines()[0])
+    from ir2swarm.cliargs import ArgumentParser, existing_file, positive_float, positive_int
+
+    p = ArgumentParser(prog="python -m world_server", description=__doc__.splitlines()[0])
     process.add_common_args(p)
     src = p.add_mutually_exclusive_group(required=True)
-    src.add_argument("--map", metavar="FILE", help="map file (PNG, ROS YAML, .npy)")
+    src.add_argument("--map", metavar="FILE", type=existing_file, help="map file (PNG, ROS YAML, .npy)")
     src.add_argument("--kind", choices=KINDS, help="generate a map of this kind (seeded by --seed)")
-    p.add_argument("--robots", type=int, help="team size (default: sim.n_robots)")
-    p.add_argument("--max-steps", type=int, help="step budget (default: sim.max_steps)")
-    p.add_argument("--comms", choices=["signal", "proximity"])
-    p.add_argument("--realtime", type=float, metavar="HZ", help="free-run at HZ ticks/s instead of lockstep")
+    p.add_argument("--robots", type=positive_int, help="team size (default: sim.n_robots)")
+    p.add_argument("--max-steps", type=positive_int, help="step budget (default: sim.max_steps)")
+    p.add_argument("--comms", choices=["signal", "proximity"], help="communication model (default: comms.model)")
+    p.add_argument("--realtime", type=positive_float, metavar="HZ",
+                   help="free-run at HZ ticks/s (default: lockstep, each tick waits for every robot)")
     p.add_argument("--live", action="store_true", help="also stream the recording to a Rerun viewer")
     return p
 

@@ -22,6 +22,7 @@ from pathlib import Path
 import zenoh
 
 from ir2swarm import wire
+from ir2swarm.cliargs import existing_file, non_negative_int, output_dir, positive_float, positive_int
 from ir2swarm.config import ConfigError, load_config
 from ir2swarm.maps import KINDS
 from ir2swarm.runtime.defaults import DEFAULT_PLANNER
@@ -32,21 +33,26 @@ MODULES = {"world": "world_server.server", "broker": "comms_broker.broker", "rob
 
 
 def register(subparsers) -> None:
-    p = subparsers.add_parser("launch", help="run a swarm as separate processes over Zenoh (router, world, broker, robots)")
-    p.add_argument("--robots", type=int, help="team size (default: sim.n_robots)")
+    p = subparsers.add_parser(
+        "launch", help="run a swarm as separate processes over Zenoh (router, world, broker, robots)",
+        description="Run one episode as separate processes over Zenoh. Ctrl-C stops every process; "
+                    "RUN_DIR/summary.json then says \"interrupted\": true and the exit code is 130.")
+    p.add_argument("--robots", type=positive_int, help="team size (default: sim.n_robots, 4)")
     src = p.add_mutually_exclusive_group()
-    src.add_argument("--map", metavar="FILE", help="map file (PNG, ROS YAML, .npy)")
+    src.add_argument("--map", metavar="FILE", type=existing_file, help="map file (PNG, ROS YAML, .npy)")
     src.add_argument("--kind", choices=KINDS, help="generate a map of this kind (default: hybrid)")
     p.add_argument("--planner", default=DEFAULT_PLANNER, help=f"planner of every robot (default: {DEFAULT_PLANNER})")
-    p.add_argument("--comms", choices=["signal", "proximity"])
-    p.add_argument("--max-steps", type=int)
-    p.add_argument("--seed", type=int, default=0, help="as eval --seed: the run is eval's episode 0")
-    p.add_argument("--config", metavar="YAML")
-    p.add_argument("--connect", metavar="ENDPOINT", help="use this Zenoh router instead of starting one")
-    p.add_argument("--out", metavar="RUN_DIR", help="default: runs/<timestamp>")
-    p.add_argument("--realtime", type=float, metavar="HZ", help="free-run at HZ ticks/s instead of lockstep")
+    p.add_argument("--comms", choices=["signal", "proximity"], help="communication model (default: comms.model, signal)")
+    p.add_argument("--max-steps", type=positive_int, help="step budget (default: sim.max_steps, 196)")
+    p.add_argument("--seed", type=non_negative_int, default=0, help="as eval --seed: the run is eval's episode 0")
+    p.add_argument("--config", metavar="YAML", type=existing_file, help="preset for every process (default: built-in values)")
+    p.add_argument("--connect", metavar="ENDPOINT",
+                   help="use this Zenoh router instead of starting one (default: a router on a free loopback port)")
+    p.add_argument("--out", metavar="RUN_DIR", type=output_dir, help="logs, reports, summary.json (default: runs/<timestamp>)")
+    p.add_argument("--realtime", type=positive_float, metavar="HZ",
+                   help="free-run at HZ ticks/s (default: lockstep, each tick waits for every robot)")
     p.add_argument("--view", action="store_true", help="also stream live to a Rerun viewer")
-    p.add_argument("--no-progress", action="store_true")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
     p.set_defaults(func=launch_command)
 
 
@@ -55,17 +61,31 @@ def launch_command(args: argparse.Namespace) -> int:
 
     if args.planner not in REGISTRY:
         raise ConfigError(f"--planner: unknown planner {args.planner!r} (available: {', '.join(sorted(REGISTRY))})")
-    if args.robots is not None and args.robots < 1:
-        raise ConfigError(f"--robots: need at least one robot, got {args.robots}")
     overrides = {"sim": {k: v for k, v in (("n_robots", args.robots), ("max_steps", args.max_steps)) if v is not None}}
     cfg = load_config(args.config, {k: v for k, v in overrides.items() if v})
     if args.map and not Path(args.map).exists():
         raise ConfigError(f"--map: no such file {args.map}")
+    for key, value in (("sim.n_robots", cfg.sim.n_robots), ("sim.max_steps", cfg.sim.max_steps)):
+        if value < 1:
+            raise ConfigError(f"{key}: must be >= 1, got {value}")
     stamp = time.strftime("%Y%m%d-%H%M%S")
     run_dir = Path(args.out or f"runs/{stamp}")
-    run_dir.mkdir(parents=True, exist_ok=True)
+    try:
+        run_dir.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise ConfigError(f"--out: cannot create {run_dir} ({exc.strerror or exc})") from None
     run_id = re.sub(r"[^A-Za-z0-9_.-]", "_", f"{run_dir.name}-{stamp}")[:64]
-    return Launch(args, cfg, run_dir, run_id).run()
+    code = Launch(args, cfg, run_dir, run_id).run()
+    # summary.json carries "interrupted" as a flag too, not only as the stop reason's text
+    path = run_dir / "summary.json"
+    try:
+        summary = json.loads(path.read_text())
+    except (OSError, ValueError):
+        return code
+    if isinstance(summary, dict) and "interrupted" not in summary:
+        summary["interrupted"] = summary.get("reason") == "interrupted"
+        path.write_text(json.dumps(summary, indent=1))
+    return code
 
 
 class Launch:

@@ -47,11 +47,16 @@ def install_stop_handlers(parent_pid: int | None = None) -> None:
 
 
 def add_common_args(parser: argparse.ArgumentParser) -> None:
+    from ir2swarm.cliargs import existing_file, non_negative_int, output_dir
+
     parser.add_argument("--connect", metavar="ENDPOINT", required=True, help="Zenoh router, e.g. tcp/127.0.0.1:7447")
     parser.add_argument("--run", metavar="ID", required=True, help="run id (the key space prefix ir2/<run>/...)")
-    parser.add_argument("--config", metavar="YAML", help="preset; the same file for every process of a run")
-    parser.add_argument("--seed", type=int, default=0, help="run seed (= eval --seed; episode 0's seed is used)")
-    parser.add_argument("--out", metavar="RUN_DIR", help="write this process's report (and recording) here")
+    parser.add_argument("--config", metavar="YAML", type=existing_file,
+                        help="preset; the same file for every process of a run (default: built-in values)")
+    parser.add_argument("--seed", type=non_negative_int, default=0,
+                        help="run seed (= eval --seed; episode 0's seed is used)")
+    parser.add_argument("--out", metavar="RUN_DIR", type=output_dir,
+                        help="write this process's report (and recording) here (default: no report)")
 
 
 def load_run_config(args: argparse.Namespace, overrides: dict | None = None) -> Config:
