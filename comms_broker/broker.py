@@ -192,7 +192,7 @@ class Broker:
 
 def serve(args: argparse.Namespace) -> int:
     broker = Broker(args)
-    with client_session(args.connect) as session:
+    with client_session(args.connect, process.credentials(args)) as session:
         broker.run(session)
     process.write_report(args.out, ROLE, broker.report())
     broker.log(f"stopped ({broker.stop_reason or 'signal'}): {broker.report()}")

@@ -308,7 +308,7 @@ class Agent:
 
 def serve(args: argparse.Namespace) -> int:
     agent = Agent(args)
-    with client_session(args.connect) as session:
+    with client_session(args.connect, process.credentials(args)) as session:
         agent.run(session)
     process.write_report(args.out, agent.name, agent.report())
     agent.log(f"stopped ({agent.stop_reason or 'signal'}) after {len(agent.plan_ms)} decisions")

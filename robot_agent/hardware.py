@@ -525,6 +525,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--planner", help=f"overrides planner.name: one of {', '.join(sorted(REGISTRY))}")
     p.add_argument("--seed", type=int, default=0, help="planner random seed")
     p.add_argument("--out", metavar="DIR", help="write robot-<id>.json (every second and at exit)")
+    p.add_argument("--secure", metavar="DIR|YAML", help="TLS + login with this robot's credentials (docs/security.md)")
     return p
 
 
@@ -537,7 +538,7 @@ def serve(args: argparse.Namespace) -> int:
 
     cfg = load_hardware_config(args.config, args.id, args.run, args.planner)
     robot = HardwareRobot(cfg, seed=args.seed, out=args.out)
-    with client_session(args.connect) as session:
+    with client_session(args.connect, process.credentials(args)) as session:
         robot.run(session)
     process.write_report(args.out, robot.name, robot.report())
     robot.log(f"stopped ({robot.stop_reason or 'signal'}): {robot.stats['decisions']} decisions, "

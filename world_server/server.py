@@ -244,7 +244,7 @@ class World:
 
 def serve(args: argparse.Namespace) -> int:
     world = World(args)
-    with client_session(args.connect) as session:
+    with client_session(args.connect, process.credentials(args)) as session:
         try:
             report = world.run(session)
         except RuntimeError as exc:

@@ -53,6 +53,8 @@ def register(subparsers) -> None:
                    help="free-run at HZ ticks/s (default: lockstep, each tick waits for every robot)")
     p.add_argument("--view", action="store_true", help="also stream live to a Rerun viewer")
     p.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
+    p.add_argument("--secure", action="store_true", help="TLS, per-process logins and a router ACL on loopback "
+                   "(throwaway credentials in RUN_DIR/secure/; docs/security.md)")
     p.set_defaults(func=launch_command)
 
 
@@ -63,6 +65,8 @@ def launch_command(args: argparse.Namespace) -> int:
         raise ConfigError(f"--planner: unknown planner {args.planner!r} (available: {', '.join(sorted(REGISTRY))})")
     overrides = {"sim": {k: v for k, v in (("n_robots", args.robots), ("max_steps", args.max_steps)) if v is not None}}
     cfg = load_config(args.config, {k: v for k, v in overrides.items() if v})
+    if args.secure and args.connect:
+        raise ConfigError("--secure makes its own router and credentials: it does not combine with --connect")
     if args.map and not Path(args.map).exists():
         raise ConfigError(f"--map: no such file {args.map}")
     for key, value in (("sim.n_robots", cfg.sim.n_robots), ("sim.max_steps", cfg.sim.max_steps)):
@@ -95,10 +99,13 @@ class Launch:
         self.keys = wire.Keys(run_id)
         self.children: dict[tuple[str, int], mp.Process] = {}
         self._gone: dict[tuple[str, int], float] = {}
+        self.credentials: dict = {}  # process name -> security.Credentials, with --secure
 
     def argv(self, role: str, ident: int, endpoint: str) -> list[str]:
         a = self.args
         common = ["--connect", endpoint, "--run", self.run_id, "--seed", str(a.seed), "--out", str(self.run_dir)]
+        if self.credentials:  # the directory of this process's files (no password on the command line)
+            common += ["--secure", str(self.credentials[role if role != "robot" else f"robot-{ident}"].user_dir)]
         if a.config:
             common += ["--config", a.config]
         if role == "world":
@@ -132,7 +139,10 @@ class Launch:
         endpoint = a.connect
         if not endpoint:
             endpoint = free_loopback_endpoint()
-            router = open_router(endpoint)
+            security = None
+            if getattr(a, "secure", False):
+                endpoint, security = self.make_credentials(endpoint)
+            router = open_router(endpoint, security)
             session = router  # the router session also serves launch's own subscriptions
         else:
             session = zenoh.open(session_config("client", connect=endpoint))
@@ -173,6 +183,15 @@ class Launch:
         if code == 0 and failed:
             code = 1
         return code
+
+    def make_credentials(self, tcp_endpoint: str):
+        """Throwaway CA and logins under RUN_DIR/secure/, the router's TLS endpoint and settings."""
+        from ir2swarm.runtime import security
+
+        names = ["world", "broker"] + [f"robot-{k}" for k in range(self.n)]
+        router, self.credentials = security.make_loopback_credentials(self.run_dir / "secure", names)
+        acl = security.acl_rules(self.run_id, names)
+        return security.tls_endpoint(tcp_endpoint), security.RouterSecurity(router, acl)
 
     def start_children(self, endpoint: str) -> None:
         from ir2swarm.runtime.process import child_entry

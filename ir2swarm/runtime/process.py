@@ -57,6 +57,17 @@ def add_common_args(parser: argparse.ArgumentParser) -> None:
                         help="run seed (= eval --seed; episode 0's seed is used)")
     parser.add_argument("--out", metavar="RUN_DIR", type=output_dir,
                         help="write this process's report (and recording) here (default: no report)")
+    parser.add_argument("--secure", metavar="DIR|YAML", help="TLS + login with this process's credentials: a "
+                        "directory made by launch --secure, or a YAML file with a security: section")
+
+
+def credentials(args: argparse.Namespace):
+    """This process's `security.Credentials` from --secure, or None (plain TCP)."""
+    if not getattr(args, "secure", None):
+        return None
+    from ir2swarm.runtime.security import load_credentials
+
+    return load_credentials(args.secure)
 
 
 def load_run_config(args: argparse.Namespace, overrides: dict | None = None) -> Config:

@@ -20,7 +20,9 @@ from ir2swarm import wire
 CHANNEL_CAPACITY = 4096  # messages per subscriber queue; a full queue back-pressures only that reader
 
 
-def session_config(mode: str = "client", connect: str | None = None, listen: str | None = None) -> zenoh.Config:
+def session_config(mode: str = "client", connect: str | None = None, listen: str | None = None,
+                   security=None) -> zenoh.Config:
+    """security: None (plain TCP), a client's `security.Credentials` or the router's `security.RouterSecurity`."""
     if mode not in ("client", "peer", "router"):
         raise ValueError(f"zenoh mode {mode!r}")
     conf = zenoh.Config()
@@ -31,6 +33,10 @@ def session_config(mode: str = "client", connect: str | None = None, listen: str
         conf.insert_json5("connect/endpoints", json.dumps([connect]))
     if listen:
         conf.insert_json5("listen/endpoints", json.dumps([listen]))
+    if security is not None:
+        from ir2swarm.runtime import security as sec
+
+        sec.apply(conf, security, connect, listen)
     return conf
 
 
@@ -41,14 +47,22 @@ def free_loopback_endpoint() -> str:
         return f"tcp/127.0.0.1:{s.getsockname()[1]}"
 
 
-def open_router(endpoint: str) -> zenoh.Session:
-    return zenoh.open(session_config("router", listen=endpoint))
+def open_router(endpoint: str, security=None) -> zenoh.Session:
+    return zenoh.open(session_config("router", listen=endpoint, security=security))
 
 
 @contextmanager
-def client_session(connect: str) -> Iterator[zenoh.Session]:
+def client_session(connect: str, security=None) -> Iterator[zenoh.Session]:
     """A client session to the router at `connect`, closed on every exit path."""
-    session = zenoh.open(session_config("client", connect=connect))
+    conf = session_config("client", connect=connect, security=security)
+    try:
+        session = zenoh.open(conf)
+    except zenoh.ZError as exc:
+        if security is None:
+            raise
+        # a refused TLS handshake or login looks like a router that never answers
+        raise ConnectionError(f"no secure session to {connect}: no router there, or it refused our CA, "
+                              f"certificate, user or password ({exc})") from None
     try:
         yield session
     finally:
