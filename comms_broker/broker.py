@@ -21,7 +21,7 @@ import numpy as np
 
 from ir2swarm import wire
 from ir2swarm.comms import Channel, LinkImpairments, components, routes
-from ir2swarm.runtime import process
+from ir2swarm.runtime import process, validate
 from ir2swarm.runtime.session import Inbox, client_session, publisher
 
 ROLE = "broker"
@@ -68,7 +68,9 @@ class Broker:
     def run(self, session) -> None:
         keys = self.keys
         self.session = session
-        self.inbox = inbox = Inbox(session, [keys.tx("*"), keys.links, keys.control], log=self.log)
+        # the team size is learnt from the world's first links (the broker is not told it)
+        self.inbox = inbox = Inbox(session, [keys.tx("*"), keys.links, keys.control], log=self.log,
+                                   context=validate.Context(keys), caps=wire.message_caps(self.cfg.runtime.max_message_bytes))
         token = session.liveliness().declare_token(keys.token(ROLE, 0))
         process.log_up(ROLE)
         try:
@@ -79,6 +81,7 @@ class Broker:
         finally:
             token.undeclare()
             self.stats["rejected"] = inbox.rejected
+            self.stats["rejected_by_reason"] = dict(inbox.rejected_by_reason)
 
     def rx(self, k: int):
         if k not in self.pub_rx:
@@ -91,8 +94,10 @@ class Broker:
         elif msg.kind == "links" and msg.sender == "world/0" and key == self.keys.links:
             links = np.asarray(msg.body["links"], bool)
             if links.shape[0] != links.shape[1]:
-                self.inbox.rejected += 1
+                self.inbox.reject("out_of_bounds", f"links {links.shape}")
                 return
+            if self.inbox.context.n_robots is None:
+                self.inbox.context.n_robots = links.shape[0]
             if self.cfg.runtime.lockstep:
                 self.links[msg.tick] = (links, list(msg.body["robots"]), time.monotonic())
             elif self.latest is None or msg.tick > self.latest[2]:
@@ -102,7 +107,7 @@ class Broker:
         elif msg.kind in ("share", "tick_end") and msg.sender.startswith("robot/"):
             src = msg.sender_id
             if key != self.keys.tx(src):  # a robot may only transmit as itself
-                self.inbox.rejected += 1
+                self.inbox.reject("spoofed", f"{msg.sender} on {key}")
                 return
             if msg.tick <= self.done_tick and self.cfg.runtime.lockstep:
                 self.stats["late"] += 1
@@ -195,5 +200,10 @@ def serve(args: argparse.Namespace) -> int:
     with client_session(args.connect, process.credentials(args)) as session:
         broker.run(session)
     process.write_report(args.out, ROLE, broker.report())
+    if broker.inbox.rejected_by_reason:  # the broker records nothing else: its rejections, once
+        recorder = process.make_recorder(args.run, ROLE, args.out)
+        recorder.set_tick(max(broker.done_tick, 0))
+        recorder.rejections(broker.inbox.rejected_by_reason)
+        recorder.close()
     broker.log(f"stopped ({broker.stop_reason or 'signal'}): {broker.report()}")
     return 0

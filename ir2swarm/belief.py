@@ -184,8 +184,10 @@ def encode_delta(delta: BeliefDelta) -> bytes:
     )
 
 
-def decode_delta(data: bytes) -> BeliefDelta:
-    """Inverse of `encode_delta`; any malformed input raises DeltaError (never a partial delta)."""
+def decode_delta(data: bytes, shape: tuple[int, int] | None = None) -> BeliefDelta:
+    """Inverse of `encode_delta`; any malformed input raises DeltaError (never a partial delta).
+    `shape`: the map it must be for (checked before inflating, so a hostile delta claiming a huge
+    map cannot make us allocate it); the body never inflates beyond what its box needs."""
     try:
         msg = msgpack.unpackb(data, raw=False)
         if not isinstance(msg, dict) or msg.get("fmt") != DELTA_FORMAT:
@@ -196,12 +198,15 @@ def decode_delta(data: bytes) -> BeliefDelta:
         body = msg["cells"]
         if h <= 0 or w <= 0 or bw < 0 or bh < 0 or x0 < 0 or y0 < 0 or x0 + bw > w or y0 + bh > h:
             raise DeltaError(f"delta box {(x0, y0, bw, bh)} does not fit a {w}x{h} map")
+        if shape is not None and (h, w) != tuple(shape):
+            raise DeltaError(f"delta for a {(h, w)} map, this belief is {tuple(shape)}")
         if not 0 <= base <= version:
             raise DeltaError(f"delta versions out of order: {base} -> {version}")
         if bw * bh == 0:
             empty = np.zeros(0, dtype=np.int64)
             return BeliefDelta((h, w), base, version, empty, empty.astype(np.uint8))
-        packed = np.frombuffer(zlib.decompress(body), dtype=np.uint8)
+        inflater = zlib.decompressobj()  # bounded: a zlib bomb stops one byte past the box's size
+        packed = np.frombuffer(inflater.decompress(body, (bh * bw + 3) // 4 + 1), dtype=np.uint8)
     except DeltaError:
         raise
     except (ValueError, TypeError, KeyError, zlib.error, msgpack.UnpackException) as exc:

@@ -68,6 +68,13 @@ class RuntimeConfig:
     resend_after: float = 1.0  # re-publish a tick's observation to a robot that has not answered
     grace: float = 3.0  # on stop: wait this long before terminate, and again before kill
     max_queue_ticks: int = 10  # broker: drop a message held this long on a down link
+    # per-kind byte caps over ir2swarm.wire.DEFAULT_MAX_BYTES, e.g. {share: 4194304}; bigger is rejected
+    max_message_bytes: dict[str, int] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        from ir2swarm.wire import message_caps
+
+        message_caps(self.max_message_bytes)  # ValueError -> ConfigError naming the kind
 
 
 @dataclass

@@ -16,6 +16,7 @@ land on the image pixel of that cell):
                                     graph views cannot overlay a map)
     robots/<id>/route               its committed route; robots/<id>/surplus its map-surplus path
     metrics/<name>/<id>|team        per-robot (or team) scalars (explored %, distance, bytes ...)
+    metrics/rejected_<reason>/<role> messages a process rejected so far, by reason (wire.REASONS)
     logs/<role>                     text logs of each process
 
 Everything time-varying sits on the `tick` sequence timeline. One static AnnotationContext at the
@@ -298,6 +299,21 @@ class Recorder:
     @_guarded
     def text(self, msg: str, level: str = "INFO") -> None:
         self._rec.log(f"logs/{self.role}", rr.TextLog(str(msg), level=str(level).upper()))
+
+    @_guarded
+    def rejections(self, counts: dict) -> None:
+        """This process's rejected messages so far, by reason: one series each under
+        metrics/rejected_<reason>/<role>, and a text line, logged only when a count changed."""
+        counts = {str(k): int(v) for k, v in sorted(dict(counts).items())}
+        if not counts or counts == getattr(self, "_rejections", None):
+            return
+        self._rejections = counts
+        for reason, n in counts.items():
+            entity = f"metrics/rejected_{reason}/{self.role}"
+            self._style(entity, lambda: rr.SeriesLines(names=[f"{self.role} {reason}"]))
+            self._rec.log(entity, rr.Scalars([float(n)]))
+        self._rec.log(f"logs/{self.role}", rr.TextLog(
+            "rejected messages: " + ", ".join(f"{r} {n}" for r, n in counts.items()), level="WARN"))
 
     # -- the end ----------------------------------------------------------------------------------
     def close(self) -> None:

@@ -18,7 +18,9 @@ Every message is one msgpack envelope ``{v, from, seq, tick, kind, body}``: sche
 kind. numpy arrays travel as raw bytes + dtype + shape (deflated when that saves a quarter), tuples
 and numpy scalars keep their type, so a planner's intent arrives exactly as it left. Belief deltas
 use the belief's own compact encoding (`ir2swarm.belief.encode_delta`). `decode` checks the
-envelope and the body's schema for its kind, and raises `WireError` (only) for anything wrong.
+envelope, the kind's byte cap and the body's schema, and raises `WireError` (only) for anything
+wrong, with a machine-readable `reason` (one of `REASONS`) that receivers count. Checks that need
+the run (roster, map bounds, which key carries what) live in `ir2swarm.runtime.validate`.
 """
 
 from __future__ import annotations
@@ -38,6 +40,20 @@ DATA_PREFIX = "ir2"
 LIVELINESS_PREFIX = "ir2lv"
 ROLES = ("world", "broker", "robot", "driver")  # driver: a real robot's own stack (pose, grid; takes goals)
 MAX_MESSAGE_BYTES = 64 << 20
+# Largest message of each kind (bytes, as it travels); `runtime.max_message_bytes` overrides. Sized
+# from real runs with headroom: a share's bulk is a belief delta (a first contact on a 1000x1000 map
+# packs to ~250 KB before deflate) and a graph; an obs carries one scan; a ROS grid is a whole map.
+DEFAULT_MAX_BYTES = {
+    "obs": 1 << 20, "decision": 4 << 10, "links": 1 << 20, "progress": 4 << 10, "share": 8 << 20,
+    "tick_end": 1 << 10, "delivered": 64 << 10, "stop": 4 << 10, "resync": 16 << 20,
+    "pose": 1 << 10, "grid": 32 << 20, "goal": 1 << 10,
+}
+# The arrays of a message may decode to at most this many times its wire size, or the floor
+# (deflate bombs; an all-false 1000x1000 links matrix deflates ~1000:1, hence the floor)
+INFLATE_FACTOR, INFLATE_FLOOR = 64, 4 << 20
+# Why a message was rejected (WireError.reason; receivers count them in `rejected_by_reason`)
+REASONS = ("malformed", "truncated", "oversized", "version", "type", "unknown_kind", "wrong_key", "replayed",
+           "spoofed", "out_of_bounds", "early")
 _COMPRESS_FROM = 256  # bytes; smaller arrays are not worth a zlib call
 _EXT_ARRAY, _EXT_TUPLE, _EXT_SCALAR = 1, 2, 3
 _DTYPES = {np.dtype(t).str for t in (bool, np.uint8, np.int8, np.uint16, np.int16, np.uint32, np.int32,
@@ -46,7 +62,29 @@ _RUN_ID = re.compile(r"^[A-Za-z0-9_.-]{1,64}$")
 
 
 class WireError(ValueError):
-    """A message that cannot be decoded or does not match its kind's schema."""
+    """A message that cannot be decoded or does not match its kind's schema; `reason` says why
+    (one of `REASONS`): malformed bytes, truncated bytes, over its kind's cap, another schema
+    version, a field of the wrong type (or missing / extra), an unknown kind, a kind or addressee
+    its key does not carry, a replay, a sender not in the roster (or not allowed on that key), a
+    cell or pose outside the map, or a message the receiver cannot check yet."""
+
+    def __init__(self, message: str, reason: str = "malformed"):
+        super().__init__(message)
+        self.reason = reason if reason in REASONS else "malformed"
+
+
+def message_caps(overrides: dict | None = None) -> dict[str, int]:
+    """Per-kind byte caps: the defaults, updated by `overrides` (kind -> bytes). ValueError names a
+    kind that does not exist or a cap that is not a positive integer."""
+    caps = dict(DEFAULT_MAX_BYTES)
+    for kind, cap in (overrides or {}).items():
+        if kind not in caps:
+            raise ValueError(f"max_message_bytes.{kind}: unknown message kind (expected one of: "
+                             f"{', '.join(sorted(caps))})")
+        if isinstance(cap, bool) or not isinstance(cap, int) or not 0 < cap <= MAX_MESSAGE_BYTES:
+            raise ValueError(f"max_message_bytes.{kind}: expected bytes in 1..{MAX_MESSAGE_BYTES}, got {cap!r}")
+        caps[kind] = cap
+    return caps
 
 
 # -- key space -----------------------------------------------------------------------------------
@@ -153,38 +191,61 @@ def _packb(obj: Any) -> bytes:
     return msgpack.packb(obj, use_bin_type=True, strict_types=True, default=_default)
 
 
-def _ext_hook(code: int, data: bytes) -> Any:
+class _Budget:
+    """Bytes the arrays of one message may still decode to (a small message must not inflate to
+    gigabytes); one per `unpack_value` call."""
+
+    def __init__(self, limit: int):
+        self.left = limit
+
+    def hook(self, code: int, data: bytes) -> Any:
+        return _ext_hook(code, data, self)
+
+
+def _ext_hook(code: int, data: bytes, budget: _Budget | None = None) -> Any:
     if code == _EXT_ARRAY:
-        dtype, shape, compressed, packed = _unpackb(data)
+        header = _unpackb(data, budget)
+        if not isinstance(header, list) or len(header) != 4:
+            raise WireError("bad array header", "type")
+        dtype, shape, compressed, packed = header
         if dtype not in _DTYPES or not isinstance(shape, list) or not all(
                 isinstance(s, int) and not isinstance(s, bool) and 0 <= s for s in shape) or len(shape) > 8:
-            raise WireError(f"bad array header {dtype!r} {shape!r}")
-        nbytes = int(np.prod(shape, dtype=np.int64)) * np.dtype(dtype).itemsize
-        if not isinstance(packed, bytes) or nbytes > MAX_MESSAGE_BYTES:
-            raise WireError("bad array body")
+            raise WireError(f"bad array header {dtype!r} {shape!r}", "type")
+        nbytes = int(np.prod(shape, dtype=np.float64)) * np.dtype(dtype).itemsize  # float: no int64 overflow
+        if not isinstance(packed, bytes):
+            raise WireError("bad array body", "type")
+        if nbytes > MAX_MESSAGE_BYTES or (budget is not None and nbytes > budget.left):
+            raise WireError(f"an array of {nbytes:.0f} bytes exceeds what this message may hold", "oversized")
+        nbytes = int(nbytes)
+        if budget is not None:
+            budget.left -= nbytes
         if compressed is True:
             inflater = zlib.decompressobj()
             packed = inflater.decompress(packed, nbytes + 1)
         elif compressed is not False:
-            raise WireError("bad array compression flag")
+            raise WireError("bad array compression flag", "type")
         if len(packed) != nbytes:
-            raise WireError(f"array body holds {len(packed)} bytes, {dtype}{shape} needs {nbytes}")
+            raise WireError(f"array body holds {len(packed)} bytes, {dtype}{shape} needs {nbytes}", "truncated")
         return np.frombuffer(packed, dtype=dtype).reshape(shape).copy()
     if code == _EXT_TUPLE:
-        items = _unpackb(data)
+        items = _unpackb(data, budget)
         if not isinstance(items, list):
-            raise WireError("bad tuple")
+            raise WireError("bad tuple", "type")
         return tuple(items)
     if code == _EXT_SCALAR:
-        dtype, raw = _unpackb(data)
+        item = _unpackb(data, budget)
+        if not isinstance(item, list) or len(item) != 2:
+            raise WireError("bad numpy scalar", "type")
+        dtype, raw = item
         if dtype not in _DTYPES or not isinstance(raw, bytes) or len(raw) != np.dtype(dtype).itemsize:
-            raise WireError("bad numpy scalar")
+            raise WireError("bad numpy scalar", "type")
         return np.frombuffer(raw, dtype=dtype)[0]
     raise WireError(f"unknown extension type {code}")
 
 
-def _unpackb(data: bytes) -> Any:
-    return msgpack.unpackb(data, raw=False, strict_map_key=False, ext_hook=_ext_hook)
+def _unpackb(data: bytes, budget: _Budget | None = None) -> Any:
+    hook = _ext_hook if budget is None else budget.hook
+    return msgpack.unpackb(data, raw=False, strict_map_key=False, ext_hook=hook)
 
 
 def pack_value(obj: Any) -> bytes:
@@ -195,18 +256,24 @@ def pack_value(obj: Any) -> bytes:
         raise WireError(f"cannot encode: {exc}") from exc
 
 
-def unpack_value(data: bytes) -> Any:
-    """Inverse of `pack_value`; WireError (only) for anything malformed."""
+def unpack_value(data: bytes, max_bytes: int = MAX_MESSAGE_BYTES) -> Any:
+    """Inverse of `pack_value`; WireError (only) for anything malformed. `max_bytes`: the most the
+    message may be; its arrays may decode to `INFLATE_FACTOR` times its size (`INFLATE_FLOOR` at least)."""
     if not isinstance(data, (bytes, bytearray, memoryview)):
-        raise WireError(f"expected bytes, got {type(data).__name__}")
-    if len(data) > MAX_MESSAGE_BYTES:
-        raise WireError(f"message of {len(data)} bytes exceeds {MAX_MESSAGE_BYTES}")
+        raise WireError(f"expected bytes, got {type(data).__name__}", "type")
+    max_bytes = min(int(max_bytes), MAX_MESSAGE_BYTES)
+    if len(data) > max_bytes:
+        raise WireError(f"message of {len(data)} bytes exceeds {max_bytes}", "oversized")
     try:
-        return _unpackb(bytes(data))
+        return _unpackb(bytes(data), _Budget(max(len(data) * INFLATE_FACTOR, INFLATE_FLOOR)))
     except WireError:
         raise
     except Exception as exc:  # msgpack raises many types (ExtraData, FormatError, ValueError, ...)
-        raise WireError(f"malformed message: {type(exc).__name__}: {exc}") from None
+        text = str(exc)
+        # the bytes end before the value does: msgpack says "incomplete input", or finds a header
+        # announcing more items than bytes remain ("exceeds max_..._len")
+        cut = "incomplete input" in text or ("exceeds max_" in text and "_len" in text)
+        raise WireError(f"malformed message: {type(exc).__name__}: {exc}", "truncated" if cut else "malformed") from None
 
 
 def narrow_ints(arr: np.ndarray) -> np.ndarray:
@@ -360,23 +427,27 @@ def encode(sender: str, seq: int, tick: int, kind: str, body: dict) -> bytes:
                        "body": body})
 
 
-def decode(data: bytes) -> Message:
-    msg = unpack_value(data)
+def decode(data: bytes, caps: dict[str, int] | None = None) -> Message:
+    """The message in `data`, or WireError with its reason. `caps`: kind -> most bytes (a message
+    over its kind's cap is `oversized`; nothing is decoded beyond the largest cap)."""
+    caps = DEFAULT_MAX_BYTES if caps is None else caps
+    msg = unpack_value(data, max(caps.values(), default=MAX_MESSAGE_BYTES))
     if not isinstance(msg, dict) or set(msg) != _ENVELOPE:
-        raise WireError("not an ir2 envelope")
+        raise WireError("not an ir2 envelope", "type")
     if msg["v"] != SCHEMA_VERSION:
-        raise WireError(f"schema version {msg['v']!r}, this build speaks {SCHEMA_VERSION}")
+        raise WireError(f"schema version {msg['v']!r}, this build speaks {SCHEMA_VERSION}", "version")
     sender, seq, tick, kind = msg["from"], msg["seq"], msg["tick"], msg["kind"]
     if not isinstance(sender, str) or parse_token(f"{LIVELINESS_PREFIX}/x/{sender}") is None:
-        raise WireError(f"bad sender {sender!r}")
-    try:
-        int(sender.split("/")[1])
-    except ValueError:
-        raise WireError(f"bad sender id {sender!r}") from None
+        raise WireError(f"bad sender {sender!r}", "spoofed")
+    ident = sender.split("/")[1]
+    if not (ident.isascii() and ident.isdigit() and str(int(ident)) == ident):  # one spelling per sender
+        raise WireError(f"bad sender id {sender!r}", "spoofed")
     if not (_int(seq) and seq >= 0 and _int(tick) and tick >= 0):
-        raise WireError("sequence number and tick must be non-negative integers")
+        raise WireError("sequence number and tick must be non-negative integers", "type")
     if not isinstance(kind, str) or kind not in SCHEMAS:
-        raise WireError(f"unknown message kind {kind!r}")
+        raise WireError(f"unknown message kind {kind!r}", "unknown_kind")
+    if len(data) > caps.get(kind, MAX_MESSAGE_BYTES):
+        raise WireError(f"{kind} of {len(data)} bytes exceeds its cap of {caps[kind]}", "oversized")
     _check_body(kind, msg["body"])
     return Message(sender, int(seq), int(tick), kind, msg["body"], bytes(data))
 
@@ -384,21 +455,23 @@ def decode(data: bytes) -> Message:
 def _check_body(kind: str, body: Any) -> None:
     schema = SCHEMAS.get(kind)
     if schema is None:
-        raise WireError(f"unknown message kind {kind!r}")
+        raise WireError(f"unknown message kind {kind!r}", "unknown_kind")
     if not isinstance(body, dict) or set(body) != set(schema):
         got = sorted(map(str, body)) if isinstance(body, dict) else type(body).__name__
-        raise WireError(f"{kind}: body fields {got}, expected {sorted(schema)}")
+        raise WireError(f"{kind}: body fields {got}, expected {sorted(schema)}", "type")
     for name, check in schema.items():
         if not check(body[name]):
-            raise WireError(f"{kind}.{name}: bad value")
+            raise WireError(f"{kind}.{name}: bad value", "type")
 
 
-def belief_delta(body: dict) -> BeliefDelta:
-    """The belief delta a share/resync body carries, decoded and checked (WireError)."""
+def belief_delta(body: dict, shape: tuple[int, int] | None = None) -> BeliefDelta:
+    """The belief delta a share/resync body carries, decoded and checked (WireError); with `shape`,
+    one for another map is `out_of_bounds` (and is never inflated)."""
     try:
-        return decode_delta(body["belief"])
+        return decode_delta(body["belief"], shape)
     except DeltaError as exc:
-        raise WireError(f"bad belief delta: {exc}") from None
+        wrong_map = shape is not None and "map, this belief is" in str(exc)
+        raise WireError(f"bad belief delta: {exc}", "out_of_bounds" if wrong_map else "malformed") from None
 
 
 # -- records ------------------------------------------------------------------------------------------
@@ -432,21 +505,51 @@ class Outbox:
 
 
 class Deduper:
-    """Drops messages seen before, by (sender, seq); remembers a window per sender."""
+    """Drops messages seen before, by (sender, seq); remembers a window per sender.
+
+    `verdict` tells a resend (the same bytes again: the world re-publishing an unanswered tick)
+    from a replay: the same (sender, seq) with other bytes, a copy two or more ticks older than the
+    sender's newest message, a number older than the window, or one out of order with the sender's
+    ticks (a sender numbers in order and never goes back in ticks, so of two of its messages the
+    higher seq has the same or a later tick: an old message under a new number breaks that). A
+    restarted process numbers above its old self (`incarnation_seq`), so it passes."""
 
     def __init__(self, window: int = 4096):
         self.window = window
-        self._seen: dict[str, set[int]] = {}
+        self._seen: dict[str, dict[int, int]] = {}  # sender -> seq -> crc32 of the bytes
         self._floor: dict[str, int] = {}
+        self._newest: dict[str, tuple[int, int]] = {}  # sender -> (seq, tick) of its highest seq
+
+    def verdict(self, msg: Message, ordered: bool = True) -> str | None:
+        """None for a fresh message (now remembered), "duplicate" for a resend, "replayed".
+        ordered=False: check and remember (sender, seq) only, leaving the sender's newest alone (for
+        a message the receiver could check only in part: a forgery must not move it on)."""
+        seen = self._seen.setdefault(msg.sender, {})
+        newest = self._newest.get(msg.sender) if ordered else None
+        if msg.seq in seen:
+            stale = newest is not None and msg.tick + 1 < newest[1]
+            return "replayed" if stale or seen[msg.seq] != zlib.crc32(msg.raw) else "duplicate"
+        if msg.seq <= self._floor.get(msg.sender, 0):
+            return "replayed"
+        if newest is not None and ((msg.seq > newest[0] and msg.tick < newest[1])
+                                   or (msg.seq < newest[0] and msg.tick > newest[1])):
+            return "replayed"
+        if ordered and (newest is None or msg.seq > newest[0]):
+            self._newest[msg.sender] = (msg.seq, msg.tick)
+        self._remember(msg, seen)
+        return None
 
     def fresh(self, msg: Message) -> bool:
-        seen = self._seen.setdefault(msg.sender, set())
-        floor = self._floor.get(msg.sender, 0)
-        if msg.seq <= floor or msg.seq in seen:
+        """True for a message not seen before (by (sender, seq) only; now remembered)."""
+        seen = self._seen.setdefault(msg.sender, {})
+        if msg.seq <= self._floor.get(msg.sender, 0) or msg.seq in seen:
             return False
-        seen.add(msg.seq)
+        self._remember(msg, seen)
+        return True
+
+    def _remember(self, msg: Message, seen: dict[int, int]) -> None:
+        seen[msg.seq] = zlib.crc32(msg.raw)
         if len(seen) > 2 * self.window:  # forget the oldest half; anything older counts as seen
             cut = sorted(seen)[len(seen) - self.window]
             self._floor[msg.sender] = cut - 1
-            self._seen[msg.sender] = {s for s in seen if s >= cut}
-        return True
+            self._seen[msg.sender] = {q: c for q, c in seen.items() if q >= cut}

@@ -23,7 +23,7 @@ from ir2swarm.belief import Belief
 from ir2swarm.eval.episode import team_planner
 from ir2swarm.planners import REGISTRY
 from ir2swarm.planners.base import RobotView
-from ir2swarm.runtime import process
+from ir2swarm.runtime import process, validate
 from ir2swarm.runtime.defaults import DEFAULT_PLANNER
 from ir2swarm.runtime.seeds import episode_seed_for_run
 from ir2swarm.runtime.session import Inbox, client_session, publisher
@@ -103,7 +103,9 @@ class Agent:
     def run(self, session: zenoh.Session) -> None:
         keys = self.keys
         self.session = session
-        inbox = Inbox(session, [keys.obs(self.id), keys.rx(self.id), keys.control], log=self.log)
+        # the team and the map are known from the start message on (`start` sets them)
+        inbox = Inbox(session, [keys.obs(self.id), keys.rx(self.id), keys.control], log=self.log,
+                      context=validate.Context(keys), caps=wire.message_caps(self.cfg.runtime.max_message_bytes))
         self.inbox = inbox
         resync_q = session.declare_queryable(keys.resync(self.id), zenoh.handlers.FifoChannel(64))
         self.pub_tx = publisher(session, keys.tx(self.id))
@@ -167,6 +169,7 @@ class Agent:
             raise process.ConfigError(f"--id {self.id}: the world runs {self.n} robots")
         shape = tuple(start["shape"])
         self.belief = Belief(shape)
+        self.inbox.context = validate.Context(self.keys, self.n, shape)
         self.sharing = BeliefSharing(self.belief)
         self.resyncs = ResyncClient(lambda: self.session, self.keys, self.id, self.sharing, self.stats, self.cfg.runtime.tick_timeout,
                                     on_bad=self.bad_resync,
@@ -211,13 +214,12 @@ class Agent:
         for m in arrived:
             j = m.sender_id
             try:
-                delta = wire.belief_delta(m.body)
+                delta = wire.belief_delta(m.body, self.belief.shape)
                 if not self.sharing.incoming(j, delta):
                     gaps = True
                     self.resyncs.request(j)
             except (wire.WireError, ValueError) as exc:
-                self.inbox.rejected += 1
-                self.log(f"dropped a share from robot {j}: {exc}")
+                self.inbox.reject(getattr(exc, "reason", "malformed"), f"a share from robot {j}: {exc}")
                 continue
             self.stats["shares_received"] += 1
             senders.append(m)
@@ -268,6 +270,7 @@ class Agent:
     def record(self, t: int) -> None:
         self.recorder.set_tick(t)
         self.recorder.scalars(self.id, explored_cells=self.belief.free_cells, distance=self.distance)
+        self.recorder.rejections(self.inbox.rejected_by_reason)
         self.recorder.robot_belief(self.id, self.belief.grid)  # the recorder writes every few ticks
         g = getattr(getattr(self.planner, "graph", None), "combined", None)
         if g is not None and t % 5 == 0:
@@ -279,8 +282,7 @@ class Agent:
 
     # -- resync ----------------------------------------------------------------------------------
     def bad_resync(self, j: int, why: str) -> None:
-        self.inbox.rejected += 1
-        self.log(why)
+        self.inbox.reject(self.resyncs.last_reason, why)
 
     def answer_resync(self, query) -> None:
         """Serve a teammate's resync, but only over the radio we have now: to a connected teammate."""
@@ -302,7 +304,8 @@ class Agent:
         return {"id": self.id, "planner": self.planner_name, "stop": self.stop_reason or "signal",
                 "decisions": len(self.plan_ms), "plan_ms_median": ms[len(ms) // 2] if ms else None,
                 "plan_trace": self.plan_trace,
-                "rejected": self.inbox.rejected, "duplicates": self.inbox.duplicates,
+                "rejected": self.inbox.rejected, "rejected_by_reason": dict(self.inbox.rejected_by_reason),
+                "duplicates": self.inbox.duplicates,
                 "gaps": self.sharing.gaps if self.belief is not None else 0, **self.stats}
 
 

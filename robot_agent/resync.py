@@ -18,6 +18,7 @@ class ResyncClient:
         self.sharing, self.stats, self.timeout_s = sharing, stats, timeout_s
         self.on_bad, self.on_refused = on_bad, on_refused
         self.pending: list = []  # (teammate, reply handler)
+        self.last_reason = "malformed"  # wire.REASONS of the last bad reply (for on_bad's counters)
 
     def request(self, j: int) -> None:
         import zenoh
@@ -47,9 +48,11 @@ class ResyncClient:
             try:
                 msg = wire.decode(reply.ok.payload.to_bytes())
                 if msg.kind != "resync" or msg.sender != f"robot/{j}":
-                    raise wire.WireError(f"unexpected {msg.kind} from {msg.sender}")
-                self.sharing.apply_resync(j, wire.belief_delta(msg.body))
+                    raise wire.WireError(f"unexpected {msg.kind} from {msg.sender}",
+                                         "wrong_key" if msg.kind != "resync" else "spoofed")
+                self.sharing.apply_resync(j, wire.belief_delta(msg.body, self.sharing.belief.shape))
                 self.stats["resyncs"] += 1
             except (wire.WireError, ValueError) as exc:
+                self.last_reason = getattr(exc, "reason", "malformed")
                 self.on_bad(j, f"bad resync from robot {j}: {exc}")
         self.pending = keep

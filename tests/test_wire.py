@@ -182,3 +182,151 @@ def test_key_space():
         wire.Keys("a/b")
     with pytest.raises(ValueError):
         wire.Keys("*")
+
+
+# -- hostile input: reasons, caps, replays, the run's checks (ir2swarm.runtime.validate) ------------
+
+from ir2swarm.belief import DeltaError, decode_delta  # noqa: E402
+from ir2swarm.runtime import validate  # noqa: E402
+
+SHAPE = (30, 40)
+CTX = validate.Context(wire.Keys("run-1"), 9, SHAPE)  # bodies' robot ids go up to 8
+
+
+@pytest.mark.parametrize("kind", sorted(bodies))
+@settings(max_examples=60)
+@given(data=st.data(), cut=st.integers(0, 10_000), at=st.integers(0, 10_000), xor=st.integers(1, 255),
+       junk=st.binary(min_size=1, max_size=20))
+def test_every_mutation_is_a_wire_error_with_a_known_reason(kind, data, cut, at, xor, junk):
+    raw = wire.encode("robot/1", 1, 1, kind, data.draw(bodies[kind]))
+    flipped = bytearray(raw)
+    flipped[at % len(raw)] ^= xor
+    spliced = raw[: at % len(raw)] + junk + raw[at % len(raw):]
+    for damaged in (bytes(flipped), raw[: cut % len(raw)], spliced, raw + junk):
+        try:
+            msg = wire.decode(damaged)
+            if kind in ("share", "resync"):
+                wire.belief_delta(msg.body, SHAPE)
+            validate.check(CTX, f"ir2/run-1/radio/rx/{cut % 9}", msg)
+        except wire.WireError as exc:
+            assert exc.reason in wire.REASONS
+    with pytest.raises(wire.WireError) as cut_short:
+        wire.decode(raw[: cut % len(raw)])
+    assert cut_short.value.reason == "truncated"
+
+
+@given(st.binary(max_size=400), st.sampled_from([None, SHAPE]))
+def test_decode_delta_raises_only_delta_error(data, shape):
+    try:
+        d = decode_delta(data, shape)
+    except DeltaError:
+        return
+    assert d.indices.size == d.values.size and (d.values <= 2).all() and (d.indices < d.shape[0] * d.shape[1]).all()
+
+
+@given(st.lists(st.tuples(ints, ints), max_size=30), st.integers(0, 10_000), st.integers(1, 255))
+def test_decode_delta_round_trips_and_damage_is_a_delta_error(cells, at, xor):
+    raw = _delta_bytes(cells)
+    d = decode_delta(raw, SHAPE)
+    assert decode_delta(encode_delta(d), SHAPE).indices.tolist() == d.indices.tolist()
+    with pytest.raises(DeltaError):
+        decode_delta(raw, (SHAPE[0] + 1, SHAPE[1]))  # another map: refused before inflating
+    bad = bytearray(raw)
+    bad[at % len(bad)] ^= xor
+    try:
+        decode_delta(bytes(bad), SHAPE)
+    except DeltaError:
+        pass
+
+
+def test_a_deflate_bomb_is_refused_without_inflating_it():
+    import zlib
+
+    import msgpack
+
+    bomb = msgpack.packb({"fmt": 1, "shape": [100_000, 100_000], "base": 0, "version": 1,
+                          "box": [0, 0, 100_000, 100_000], "cells": zlib.compress(bytes(50 << 20))}, use_bin_type=True)
+    with pytest.raises(DeltaError):
+        decode_delta(bomb, SHAPE)
+    with pytest.raises(DeltaError):  # without a shape: inflating stops one byte past the box's size
+        decode_delta(msgpack.packb({"fmt": 1, "shape": [10, 10], "base": 0, "version": 1, "box": [0, 0, 10, 10],
+                                    "cells": zlib.compress(bytes(50 << 20))}, use_bin_type=True))
+    arr = wire.pack_value(np.zeros(60 << 20, np.uint8))  # ~270 KB on the wire (level 1), 60 MB decoded
+    assert len(arr) * wire.INFLATE_FACTOR < 60 << 20
+    with pytest.raises(wire.WireError) as exc:
+        wire.unpack_value(arr)
+    assert exc.value.reason == "oversized"
+
+
+@given(_record(), st.integers(-5, 600), st.integers(-5, 600))
+def test_record_from_wire_and_its_bounds(rec, x, y):
+    back = wire.record_from_wire(wire.unpack_value(wire.pack_value(rec)))
+    assert back.position.tolist() == rec["position"].tolist() and back.step == rec["step"]
+    body = {"dst": 2, "belief": _delta_bytes([]), "record": dict(rec, position=np.array([x, y], np.int32)),
+            "teammates": {}, "graph": None}
+    msg = wire.decode(wire.encode("robot/1", 1, 1, "share", body))
+    inside = 0 <= x < SHAPE[1] and 0 <= y < SHAPE[0] and all(
+        0 <= p[0] <= SHAPE[1] and 0 <= p[1] <= SHAPE[0] for p in [rec["intent"]["goal"]])
+    try:
+        validate.check(CTX, "ir2/run-1/radio/rx/2", msg)
+        assert inside
+    except wire.WireError as exc:
+        assert not inside and exc.reason == "out_of_bounds"
+
+
+def test_caps_per_kind_are_configurable():
+    raw = wire.encode("robot/0", 1, 0, "decision", {"target": (1, 2), "free_cells": 3})
+    caps = wire.message_caps({"decision": len(raw) - 1})
+    with pytest.raises(wire.WireError) as exc:
+        wire.decode(raw, caps)
+    assert exc.value.reason == "oversized"
+    assert wire.decode(raw, wire.message_caps({"decision": len(raw)})).kind == "decision"
+    for bad in ({"nope": 10}, {"share": 0}, {"share": True}):
+        with pytest.raises(ValueError):
+            wire.message_caps(bad)
+
+
+def test_reasons_of_the_run_checks():
+    keys = wire.Keys("run-1")
+    ctx = validate.Context(keys, 3, SHAPE)
+    decision = lambda sender, target: wire.decode(wire.encode(sender, 5, 1, "decision",  # noqa: E731
+                                                              {"target": target, "free_cells": 3}))
+
+    def reason(key, msg):
+        try:
+            validate.check(ctx, key, msg)
+        except wire.WireError as exc:
+            return exc.reason
+        return None
+
+    assert reason(keys.decision(1), decision("robot/1", (39, 29))) is None
+    assert reason(keys.decision(1), decision("robot/1", (40, 29))) == "out_of_bounds"
+    assert reason(keys.decision(1), decision("robot/2", (3, 3))) == "spoofed"  # another robot's key
+    assert reason(keys.decision(1), decision("robot/9", (3, 3))) == "spoofed"  # not in the roster
+    assert reason(keys.obs(1), decision("robot/1", (3, 3))) == "wrong_key"
+    assert reason(keys.decision(7), decision("robot/1", (3, 3))) == "wrong_key"  # no robot 7
+    links = {"links": np.zeros((4, 4), bool), "positions": np.zeros((4, 2), np.int32), "robots": [0, 1, 2]}
+    assert reason(keys.links, wire.decode(wire.encode("world/0", 1, 1, "links", links))) == "out_of_bounds"
+    share = {"dst": 1, "belief": encode_delta(Belief((31, 40)).delta_since(0)),
+             "record": {"position": np.array([1, 1], np.int32), "step": 0, "explored_cells": 0, "intent": {}},
+             "teammates": {}, "graph": None}
+    assert reason(keys.rx(1), wire.decode(wire.encode("robot/0", 1, 1, "share", share))) == "out_of_bounds"
+    assert reason(keys.rx(2), wire.decode(wire.encode("robot/0", 1, 1, "share", share))) == "wrong_key"
+    assert reason(keys.tx(0), wire.decode(wire.encode("robot/0", 1, 1, "share", share))) is None  # broker forwards
+    early = validate.Context(keys)  # a robot before its start message
+    with pytest.raises(wire.WireError) as exc:
+        validate.check(early, keys.rx(1), wire.decode(wire.encode("robot/0", 1, 1, "share", share)))
+    assert exc.value.reason == "early"
+
+
+def test_replays_and_resends():
+    d = wire.Deduper()
+    msg = lambda seq, tick, n=0: wire.decode(wire.encode("world/0", seq, tick, "tick_end", {"sent": n}))  # noqa: E731
+    assert d.verdict(msg(10, 5)) is None
+    assert d.verdict(msg(10, 5)) == "duplicate"  # the same bytes again: a resend
+    assert d.verdict(msg(10, 5, n=1)) == "replayed"  # the same number, other content
+    assert d.verdict(msg(11, 4)) == "replayed"  # an older tick under a newer number
+    assert d.verdict(msg(9, 6)) == "replayed"  # a newer tick under an older number
+    assert d.verdict(msg(9, 5)) is None  # late but in order (another key's message)
+    assert d.verdict(msg(12, 8)) is None and d.verdict(msg(10, 5)) == "replayed"  # a copy ticks old
+    assert d.verdict(msg(2_000_000, 8), ordered=False) is None and d.verdict(msg(13, 8)) is None

@@ -19,7 +19,7 @@ import zenoh
 from ir2swarm import wire
 from ir2swarm.comms import components
 from ir2swarm.maps import KINDS, generate, load_map
-from ir2swarm.runtime import process
+from ir2swarm.runtime import process, validate
 from ir2swarm.runtime.session import Inbox, client_session, publisher, wait_for_tokens
 from ir2swarm.runtime.seeds import episode_seed_for_run
 from ir2swarm.sim import Simulator
@@ -92,7 +92,9 @@ class World:
 
     def run(self, session: zenoh.Session) -> dict:
         keys, rt = self.keys, self.cfg.runtime
-        inbox = Inbox(session, [keys.decision("*")], log=self.log)
+        self.inbox = inbox = Inbox(session, [keys.decision("*")], log=self.log,
+                                   context=validate.Context(keys, self.n, self.gt.shape),
+                                   caps=wire.message_caps(rt.max_message_bytes))
         lv = session.liveliness().declare_subscriber(keys.tokens, zenoh.handlers.FifoChannel(1024), history=True)
         self.pub_obs = [publisher(session, keys.obs(k)) for k in range(self.n)]
         self.pub_links = publisher(session, keys.links)
@@ -228,6 +230,7 @@ class World:
                 "n_robots": self.n, "done": bool(done)}
         self.pub_progress.put(self.outbox.encode("progress", t, body))
         self.recorder.scalars(-1, explored_min=body["explored"], links=n_links)
+        self.recorder.rejections(self.inbox.rejected_by_reason)
 
     def report(self, t: int, reason: str, explored: list[float]) -> dict:
         robots = []
@@ -239,6 +242,8 @@ class World:
         ms = sorted(self.tick_ms)
         return {"map": self.gt.name, "seed": self.seed, "success": reason == "done", "steps": t, "reason": reason,
                 "robots": robots, "tick_ms_median": ms[len(ms) // 2] if ms else None,
+                "rejected": self.inbox.rejected, "rejected_by_reason": dict(self.inbox.rejected_by_reason),
+                "duplicates": self.inbox.duplicates,
                 "tick_ms_mean": sum(ms) / len(ms) if ms else None, "tick_trace": self.tick_trace}
 
 

@@ -10,12 +10,14 @@ from __future__ import annotations
 import json
 import socket
 import time
+from collections import Counter
 from contextlib import contextmanager
 from typing import Iterator
 
 import zenoh
 
 from ir2swarm import wire
+from ir2swarm.runtime import validate
 
 CHANNEL_CAPACITY = 4096  # messages per subscriber queue; a full queue back-pressures only that reader
 
@@ -77,22 +79,33 @@ def publisher(session: zenoh.Session, key: str):
 class Inbox:
     """Subscribers whose samples the owner's loop pulls: decoded, checked, deduplicated.
 
-    A sample that fails to decode is counted in `rejected` and dropped; it never raises."""
+    A sample that fails to decode, breaks its kind's byte cap (`caps`), fails the run's checks
+    (`context`: `ir2swarm.runtime.validate`, settable once the run is known) or replays an old
+    message is dropped and counted in `rejected` (the total) and `rejected_by_reason`; it never
+    raises. A resend of a message already taken counts in `duplicates`."""
 
-    def __init__(self, session: zenoh.Session, keys: list[str], log=None):
+    LOGGED_PER_REASON = 20  # then every 1000th: a flood must not flood the log too
+
+    def __init__(self, session: zenoh.Session, keys: list[str], log=None, context=None,
+                 caps: dict[str, int] | None = None):
         self._subs = [session.declare_subscriber(k, zenoh.handlers.FifoChannel(CHANNEL_CAPACITY)) for k in keys]
         self._dedupe = wire.Deduper()
         self.rejected = 0
+        self.rejected_by_reason: Counter[str] = Counter()
         self.duplicates = 0
+        self.context = context
+        self.caps = wire.message_caps() if caps is None else dict(caps)
+        self._key_caps: dict[str, int] = {}
         self._log = log
 
     def drain(self) -> list[tuple[str, wire.Message]]:
         out = []
         for sub in self._subs:
             while (sample := sub.try_recv()) is not None:
-                msg = self._decode(sample)
+                key = str(sample.key_expr)
+                msg = self._decode(key, sample.payload.to_bytes())
                 if msg is not None:
-                    out.append((str(sample.key_expr), msg))
+                    out.append((key, msg))
         return out
 
     def poll(self, timeout: float) -> list[tuple[str, wire.Message]]:
@@ -106,16 +119,42 @@ class Inbox:
             time.sleep(pause)
             pause = min(pause * 2, 0.005)
 
-    def _decode(self, sample) -> wire.Message | None:
+    def reject(self, reason: str, why: str = "") -> None:
+        """Count one rejected message (also for checks its owner makes after `poll`)."""
+        self.rejected += 1
+        self.rejected_by_reason[reason] += 1
+        n = self.rejected_by_reason[reason]
+        if self._log is not None and (n <= self.LOGGED_PER_REASON or n % 1000 == 0):
+            self._log(f"rejected ({reason}, {n} so far): {why}")
+
+    def _key_cap(self, key: str) -> int:
+        """The most bytes anything on `key` may have: the largest cap of the kinds it carries."""
+        if key not in self._key_caps:
+            kinds = validate.kinds_on(self.context, key) if self.context is not None else None
+            caps = [self.caps[k] for k in kinds] if kinds is not None else list(self.caps.values())
+            self._key_caps[key] = max(caps, default=0)
+        return self._key_caps[key]
+
+    def _decode(self, key: str, raw: bytes) -> wire.Message | None:
         try:
-            msg = wire.decode(sample.payload.to_bytes())
+            if len(raw) > self._key_cap(key):
+                raise wire.WireError(f"{len(raw)} bytes, more than anything on this key may have", "oversized")
+            msg = wire.decode(raw, self.caps)
+            whole = validate.check(self.context, key, msg) if self.context is not None else True
         except wire.WireError as exc:
-            self.rejected += 1
-            if self._log is not None:
-                self._log(f"rejected a message on {sample.key_expr}: {exc}")
+            self.reject(exc.reason, f"on {key}: {exc}")
             return None
-        if not self._dedupe.fresh(msg):
+        except Exception as exc:  # a check that tripped over input it did not foresee: still a rejection
+            self.reject("malformed", f"on {key}: {type(exc).__name__}: {exc}")
+            return None
+        # after the checks: a bad message must not use up a seq, nor one checked in part (the
+        # broker's shares) move the sender's newest on
+        verdict = self._dedupe.verdict(msg, ordered=whole)
+        if verdict == "duplicate":
             self.duplicates += 1
+            return None
+        if verdict is not None:
+            self.reject(verdict, f"on {key}: {msg.kind} {msg.sender} seq {msg.seq} tick {msg.tick}")
             return None
         return msg
 

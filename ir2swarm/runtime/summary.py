@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+from collections import Counter
 from pathlib import Path
 
 
@@ -18,7 +19,8 @@ def build_summary(run_dir: Path, run_id: str, children: dict, reason: str, wall_
     world = _read(run_dir / "world.json")
     broker = _read(run_dir / "broker.json")
     robots_out = []
-    rejected = broker.get("rejected", 0)
+    rejected = int(broker.get("rejected", 0)) + int(world.get("rejected", 0))
+    by_reason = Counter(broker.get("rejected_by_reason", {})) + Counter(world.get("rejected_by_reason", {}))
     bytes_ = {"map_delta": 0, "graph_delta": 0, "full_map_equivalent": 0}
     for r in world.get("robots", []):
         k = r["id"]
@@ -26,6 +28,7 @@ def build_summary(run_dir: Path, run_id: str, children: dict, reason: str, wall_
         for key in bytes_:
             bytes_[key] += int(agent.get(key, 0))
         rejected += int(agent.get("rejected", 0))
+        by_reason += Counter(agent.get("rejected_by_reason", {}))
         robots_out.append({"id": k, "pid": children.get(f"robot-{k}", {}).get("pid"), "distance": r["distance"],
                            "explored": r["explored"], "status": r["status"],
                            "explored_self": r.get("explored_self"), "plan_ms": agent.get("plan_ms_median"),
@@ -44,6 +47,8 @@ def build_summary(run_dir: Path, run_id: str, children: dict, reason: str, wall_
         "processes": {name: info["pid"] for name, info in children.items()},
         "exit_codes": {name: info["exitcode"] for name, info in children.items()},
         "messages": {"sent": broker.get("sent", 0), "delivered": broker.get("delivered", 0),
-                     "dropped": broker.get("dropped", 0), "relayed": broker.get("relayed", 0), "rejected": rejected},
+                     "dropped": broker.get("dropped", 0), "relayed": broker.get("relayed", 0), "rejected": rejected,
+                     # every process's rejected messages by reason (wire.REASONS); never applied
+                     "rejected_by_reason": dict(sorted(by_reason.items()))},
         "bytes": bytes_,
     }
