@@ -10,6 +10,7 @@ from __future__ import annotations
 import argparse
 import math
 import os
+import re
 from pathlib import Path
 
 
@@ -121,14 +122,15 @@ def existing_dir(text: str) -> str:
 
 
 class HelpFormatter(argparse.ArgumentDefaultsHelpFormatter):
-    """Appends '(default: X)' where a flag has a real default and its help does not name it already;
-    flags defaulting to None or off say in their own help what happens without them."""
+    """Appends '(default: X)' where the help does not say it already; a flag unset by default and
+    silent about it gets '(default: none)'. On/off switches are off unless given."""
 
     def _get_help_string(self, action: argparse.Action) -> str:
         text = action.help or ""
-        unset = action.default is None or action.default is False or action.default is argparse.SUPPRESS
-        if unset or "default" in text.lower():
+        if re.search(r"default|required", text) or action.default is argparse.SUPPRESS or action.default is False:
             return text
+        if action.default is None:
+            return f"{text} (default: none)" if action.option_strings and action.nargs != 0 else text
         return super()._get_help_string(action)
 
 

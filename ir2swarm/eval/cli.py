@@ -95,8 +95,8 @@ def register(subparsers) -> None:
     ev.add_argument("--planner", choices=PLANNERS, help=f"planner of every robot (default: {d.eval.planner})")
     src = ev.add_mutually_exclusive_group()
     src.add_argument("--maps", metavar="DIR", type=existing_dir,
-                     help="folder of maps (PNG, ROS YAML, .npy); one of --maps or --kind is needed")
-    src.add_argument("--kind", choices=KINDS, help="generate one map of this kind per episode")
+                     help="folder of maps (PNG, ROS YAML, .npy); this or --kind is required")
+    src.add_argument("--kind", choices=KINDS, help="generate one map of this kind per episode; this or --maps is required")
     ev.add_argument("--episodes", type=positive_int, help=f"number of episodes (default: {d.eval.episodes})")
     ev.add_argument("--robots", type=positive_int, help=f"team size (default: {d.sim.n_robots})")
     ev.add_argument("--max-steps", type=positive_int, help=f"step budget per episode (default: {d.sim.max_steps})")
