@@ -33,8 +33,9 @@ def build_parser() -> argparse.ArgumentParser:
     p = ArgumentParser(prog="python -m world_server", description=__doc__.splitlines()[0])
     process.add_common_args(p)
     src = p.add_mutually_exclusive_group(required=True)
-    src.add_argument("--map", metavar="FILE", type=existing_file, help="map file (PNG, ROS YAML, .npy)")
-    src.add_argument("--kind", choices=KINDS, help="generate a map of this kind (seeded by --seed)")
+    src.add_argument("--map", metavar="FILE", type=existing_file,
+                     help="map file (PNG, ROS YAML, .npy); this or --kind is required")
+    src.add_argument("--kind", choices=KINDS, help="generate a map of this kind (seeded by --seed); this or --map is required")
     p.add_argument("--robots", type=positive_int, help="team size (default: sim.n_robots)")
     p.add_argument("--max-steps", type=positive_int, help="step budget (default: sim.max_steps)")
     p.add_argument("--comms", choices=["signal", "proximity"], help="communication model (default: comms.model)")

@@ -39,7 +39,8 @@ def register(subparsers) -> None:
                     "RUN_DIR/summary.json then says \"interrupted\": true and the exit code is 130.")
     p.add_argument("--robots", type=positive_int, help="team size (default: sim.n_robots, 4)")
     src = p.add_mutually_exclusive_group()
-    src.add_argument("--map", metavar="FILE", type=existing_file, help="map file (PNG, ROS YAML, .npy)")
+    src.add_argument("--map", metavar="FILE", type=existing_file,
+                     help="map file (PNG, ROS YAML, .npy) (default: a generated map, see --kind)")
     src.add_argument("--kind", choices=KINDS, help="generate a map of this kind (default: hybrid)")
     p.add_argument("--planner", default=DEFAULT_PLANNER, help=f"planner of every robot (default: {DEFAULT_PLANNER})")
     p.add_argument("--comms", choices=["signal", "proximity"], help="communication model (default: comms.model, signal)")
