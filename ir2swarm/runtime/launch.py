@@ -68,8 +68,15 @@ def launch_command(args: argparse.Namespace) -> int:
     cfg = load_config(args.config, {k: v for k, v in overrides.items() if v})
     if args.secure and args.connect:
         raise ConfigError("--secure makes its own router and credentials: it does not combine with --connect")
-    if args.map and not Path(args.map).exists():
-        raise ConfigError(f"--map: no such file {args.map}")
+    if args.map:  # a bad map or model fails here with one line, not as a child's exit during startup
+        from ir2swarm.maps import load_map
+
+        load_map(args.map)
+    if args.planner == "ir2":
+        from ir2swarm.config import planner_params
+        from ir2swarm.policy import load_model
+
+        load_model(planner_params(cfg, "ir2").get("checkpoint") or None)
     for key, value in (("sim.n_robots", cfg.sim.n_robots), ("sim.max_steps", cfg.sim.max_steps)):
         if value < 1:
             raise ConfigError(f"{key}: must be >= 1, got {value}")
