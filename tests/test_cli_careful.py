@@ -132,6 +132,19 @@ def test_bad_config_values_exit_2_before_any_episode(yaml_text, needle, tmp_path
     one_error_line(capsys.readouterr().err, needle)
 
 
+def test_launch_checks_its_map_and_model_before_starting_processes(tmp_path, capsys):
+    bad_map = tmp_path / "bad.png"
+    bad_map.write_text("not a png")
+    no_model = tmp_path / "ir2.yaml"
+    no_model.write_text(f"planners:\n  ir2:\n    checkpoint: {tmp_path / 'missing.pt'}\n")
+    run_dir = tmp_path / "run"
+    for argv, needle in ([["--map", str(bad_map)], "bad.png"],
+                         [["--planner", "ir2", "--config", str(no_model)], "missing.pt"]):
+        assert main(["launch", "--robots", "1", "--out", str(run_dir), "--no-progress", *argv]) == 2
+        one_error_line(capsys.readouterr().err, needle)
+    assert not run_dir.exists()  # nothing was started or written
+
+
 def test_bad_json_path_is_rejected_before_the_run_and_a_good_one_is_made(tmp_path, a_file, capsys, monkeypatch):
     calls = []
     monkeypatch.setattr(harness, "run_eval", lambda cfg, progress=True: calls.append(cfg) or fake_result())
