@@ -22,6 +22,7 @@ import numpy as np
 from ir2swarm import wire
 from ir2swarm.comms import Channel, LinkImpairments, components, routes
 from ir2swarm.runtime import process, validate
+from ir2swarm.runtime.presence import Presence
 from ir2swarm.runtime.session import Inbox, client_session, publisher
 
 ROLE = "broker"
@@ -51,7 +52,7 @@ class Broker:
         self.channel = Channel(LinkImpairments(c.loss, c.latency_ticks, c.bandwidth_bytes_per_tick), rng,
                                max_queue_ticks=self.cfg.runtime.max_queue_ticks) if self.impaired else None
         self.keys = wire.Keys(args.run)
-        self.outbox = wire.Outbox(ROLE)
+        self.outbox = wire.Outbox(ROLE, 0, wire.incarnation_seq())
         self.links: dict[int, tuple[np.ndarray, list[int], float]] = {}  # tick -> (links, robots, arrival)
         self.pending: dict[int, list[wire.Message]] = {}
         self.ended: dict[int, set[int]] = {}
@@ -61,6 +62,7 @@ class Broker:
         self.stats = {"sent": 0, "delivered": 0, "dropped": 0, "relayed": 0, "rejected": 0, "late": 0,
                       "unreachable": 0, "ticks": 0}
         self.stop_reason = None
+        self.first_tick: int | None = None  # first tick this broker saw (> 0 after a restart mid-run)
 
     def log(self, msg: str) -> None:
         process.log(ROLE, msg)
@@ -72,14 +74,21 @@ class Broker:
         self.inbox = inbox = Inbox(session, [keys.tx("*"), keys.links, keys.control], log=self.log,
                                    context=validate.Context(keys), caps=wire.message_caps(self.cfg.runtime.max_message_bytes))
         token = session.liveliness().declare_token(keys.token(ROLE, 0))
+        presence = Presence(session, keys.token("world", 0), self.cfg.runtime.liveliness_grace)
         process.log_up(ROLE)
         try:
             while not process.stop_requested() and self.stop_reason is None:
                 for key, msg in inbox.poll(0.05):
                     self.handle(key, msg)
                 self.flush()
+                _came, went = presence.poll()  # (a world that ends cleanly sends `stop` first)
+                if went and self.stop_reason is None:
+                    self.stop_reason = "world gone"
+                elif presence.cut_off_for() > self.cfg.runtime.router_timeout:
+                    self.stop_reason = "router gone"
         finally:
             token.undeclare()
+            inbox.drain()  # judge (count) what is still queued; nothing is forwarded any more
             self.stats["rejected"] = inbox.rejected
             self.stats["rejected_by_reason"] = dict(inbox.rejected_by_reason)
 
@@ -99,7 +108,10 @@ class Broker:
             if self.inbox.context.n_robots is None:
                 self.inbox.context.n_robots = links.shape[0]
             if self.cfg.runtime.lockstep:
-                self.links[msg.tick] = (links, list(msg.body["robots"]), time.monotonic())
+                if msg.tick > self.done_tick and msg.tick not in self.links:  # (the world resends a slow tick's)
+                    self.links[msg.tick] = (links, list(msg.body["robots"]), time.monotonic())
+                    if self.first_tick is None:
+                        self.first_tick = msg.tick
             elif self.latest is None or msg.tick > self.latest[2]:
                 self.latest = (links, list(msg.body["robots"]), msg.tick)
                 if self.channel is not None:  # free-running: the channel's clock is the world's tick
@@ -146,6 +158,8 @@ class Broker:
             self.stats["ticks"] += 1
         for t in [t for t in self.pending if t <= self.done_tick]:
             self.stats["late"] += len(self.pending.pop(t))
+        for t in [t for t in self.ended if t <= self.done_tick]:
+            del self.ended[t]
 
     def forward(self, batch: list[wire.Message], links: np.ndarray, robots: list[int],
                 tick: int | None = None) -> dict[int, int]:
@@ -192,12 +206,13 @@ class Broker:
             s["dropped_loss"] = self.channel.stats.dropped_loss
             s["dropped_expired"] = self.channel.stats.dropped_expired
         s["stop"] = self.stop_reason or "signal"
+        s["first_tick"] = self.first_tick
         return s
 
 
 def serve(args: argparse.Namespace) -> int:
     broker = Broker(args)
-    with client_session(args.connect, process.credentials(args)) as session:
+    with client_session(args.connect, process.credentials(args), lease=broker.cfg.runtime.lease) as session:
         broker.run(session)
     process.write_report(args.out, ROLE, broker.report())
     if broker.inbox.rejected_by_reason:  # the broker records nothing else: its rejections, once
@@ -205,5 +220,8 @@ def serve(args: argparse.Namespace) -> int:
         recorder.set_tick(max(broker.done_tick, 0))
         recorder.rejections(broker.inbox.rejected_by_reason)
         recorder.close()
+    if broker.stop_reason in ("world gone", "router gone"):
+        broker.log(f"error: {'the world server is gone' if broker.stop_reason == 'world gone' else 'no Zenoh router'}; stopping")
+        return 3
     broker.log(f"stopped ({broker.stop_reason or 'signal'}): {broker.report()}")
     return 0

@@ -71,8 +71,24 @@ class RuntimeConfig:
     # per-kind byte caps over ir2swarm.wire.DEFAULT_MAX_BYTES, e.g. {share: 4194304}; bigger is rejected
     max_message_bytes: dict[str, int] = field(default_factory=dict)
 
+    # zenoh transport/link/tx/lease: a process whose link stays silent this long is dropped (its
+    # liveliness token with it). On loopback a killed process's link closes at once; over a radio
+    # the lease bounds how long a dead robot goes unnoticed (zenoh's default is 10 s)
+    lease: float = 10.0
+    broker_restarts: int = 3  # launch brings a dead comms broker back this many times
+    router_timeout: float = 30.0  # a process cut off from the router waits this long for it to come back
+    liveliness_grace: float = 0.3  # a token must stay gone this long (router linked) to count as a loss
+    min_tick: float = 0.0  # lockstep: a tick lasts at least this long (watching live; results unchanged)
+
     def __post_init__(self) -> None:
         from ir2swarm.wire import message_caps
+
+        for name in ("tick_timeout", "startup_timeout", "resend_after", "lease", "router_timeout"):
+            if not getattr(self, name) > 0:
+                raise ValueError(f"{name}: must be > 0, got {getattr(self, name)}")
+        for name in ("grace", "liveliness_grace", "broker_restarts", "max_queue_ticks", "min_tick"):
+            if getattr(self, name) < 0:
+                raise ValueError(f"{name}: must be >= 0, got {getattr(self, name)}")
 
         message_caps(self.max_message_bytes)  # ValueError -> ConfigError naming the kind
 

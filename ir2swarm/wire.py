@@ -490,14 +490,24 @@ def record_from_wire(d: dict):
 
 # -- senders and receivers ----------------------------------------------------------------------------
 
-class Outbox:
-    """Numbers one process's messages (per-sender sequence)."""
+def incarnation_seq() -> int:
+    """First sequence number of a process started now: microseconds since the epoch. A restarted
+    process (a robot rejoining, a broker brought back) numbers above everything its previous
+    incarnation sent, so receivers' duplicate filters let it through while replays stay out."""
+    import time
 
-    def __init__(self, role: str, ident: int | str = 0):
+    return time.time_ns() // 1000
+
+
+class Outbox:
+    """Numbers one process's messages (per-sender sequence, from `start`; default 0 for tests and
+    tools, `incarnation_seq()` for runtime processes)."""
+
+    def __init__(self, role: str, ident: int | str = 0, start: int = 0):
         if role not in ROLES:
             raise ValueError(f"unknown role {role!r}")
         self.sender = f"{role}/{ident}"
-        self.seq = 0
+        self.seq = int(start)
 
     def encode(self, kind: str, tick: int, body: dict) -> bytes:
         self.seq += 1

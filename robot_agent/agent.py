@@ -26,6 +26,7 @@ from ir2swarm.planners.base import RobotView
 from ir2swarm.runtime import process, validate
 from ir2swarm.runtime.defaults import DEFAULT_PLANNER
 from ir2swarm.runtime.seeds import episode_seed_for_run
+from ir2swarm.runtime.presence import Presence
 from ir2swarm.runtime.session import Inbox, client_session, publisher
 from ir2swarm.sim import TeammateRecord, hop_records
 from robot_agent.resync import ResyncClient
@@ -43,6 +44,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--planner", default=DEFAULT_PLANNER, help=f"one of {', '.join(sorted(REGISTRY))}")
     p.add_argument("--live", action="store_true", help="also stream the recording to a Rerun viewer")
     p.add_argument("--realtime", action="store_true", help="decide on each observation (the world free-runs)")
+    p.add_argument("--rejoin", action="store_true",
+                   help="come back into a running swarm after this robot was lost: pose from the world server, "
+                        "belief restored from each teammate (resync) as it comes into radio range")
     p.add_argument("--hardware", action="store_true",
                    help="run one real robot instead (no world, no broker): --connect, --config robot.yaml; "
                         "see python -m robot_agent --hardware --help")
@@ -72,13 +76,15 @@ class Agent:
         self.planner_name = args.planner
         self.seed = episode_seed_for_run(args.seed)
         self.keys = wire.Keys(args.run)
-        self.outbox = wire.Outbox(ROLE, self.id)
+        self.outbox = wire.Outbox(ROLE, self.id, wire.incarnation_seq())
         c = self.cfg.comms
         # without impairments every member of a component ends a tick holding the same union, so a
         # teammate's cell count is ours (the simulator's records count after the merge, too)
         self.exact_sync = c.loss == 0 and c.latency_ticks == 0 and c.bandwidth_bytes_per_tick is None
         self.lockstep = self.cfg.runtime.lockstep
-        self.recorder = process.make_recorder(args.run, self.name, args.out, live=args.live)
+        # a rejoining robot records beside what its first process wrote (file sinks overwrite)
+        self.recorder = process.make_recorder(args.run, self.name, args.out, live=args.live,
+                                              file_name=f"{self.name}-rejoined" if args.rejoin else None)
         self.belief: Belief | None = None
         self.planner = None
         self.intent: dict = {}
@@ -95,6 +101,13 @@ class Agent:
         self.sent_belief: tuple | None = None  # (grid, version, shares) of this tick's shares
         self.obs_clock = (0.0, 0.0)  # (perf_counter, thread_time) when this tick's observation arrived
         self.stop_reason = None
+        self.last_decision: bytes | None = None
+        self.rejoin = bool(getattr(args, "rejoin", False))
+        self.restored_from: set[int] = set()  # --rejoin: teammates asked for their whole belief
+        self.broker_up = True  # lockstep waits for the broker's `delivered` only while it is up
+        self.radio_from_tick = 0  # ... and from the tick after it came back
+        self.gone_peers: set[int] = set()  # teammates whose liveliness token dropped
+        self.stats.update(ticks_without_broker=0, peers_forgotten=0, shares_lost_with_broker=0)
 
     def log(self, msg: str) -> None:
         process.log(self.name, msg)
@@ -110,11 +123,14 @@ class Agent:
         resync_q = session.declare_queryable(keys.resync(self.id), zenoh.handlers.FifoChannel(64))
         self.pub_tx = publisher(session, keys.tx(self.id))
         self.pub_decision = publisher(session, keys.decision(self.id))
+        if self.rejoin:
+            self.wait_for_predecessor(session)
         token = session.liveliness().declare_token(keys.token(ROLE, self.id))  # after the subscribers
         process.log_up(self.name)
-        world_seen = False
-        lv = session.liveliness().declare_subscriber(keys.token("world", 0), zenoh.handlers.FifoChannel(16),
-                                                     history=True)
+        self.presence = Presence(session, keys.tokens, self.cfg.runtime.liveliness_grace)
+        if self.rejoin:  # coming back mid-run: is the radio there at all?
+            self.broker_up = any(r.ok is not None for r in session.liveliness().get(keys.token("broker", 0), timeout=1.0))
+        joined = time.monotonic()
         try:
             while not process.stop_requested() and self.stop_reason is None:
                 for key, msg in inbox.poll(0.05):
@@ -123,14 +139,72 @@ class Agent:
                     self.answer_resync(query)
                 if self.resyncs is not None:
                     self.resyncs.poll()
-                while (sample := lv.try_recv()) is not None:
-                    if sample.kind == zenoh.SampleKind.PUT:
-                        world_seen = True
-                    elif world_seen:
-                        self.stop_reason = "world gone"
+                self.watch_liveliness()
+                if self.rejoin and self.belief is None and time.monotonic() - joined > self.cfg.runtime.startup_timeout:
+                    raise RuntimeError(f"no observation with the team's start from the world in "
+                                       f"{self.cfg.runtime.startup_timeout:.0f} s (is the run still going?)")
         finally:
             token.undeclare()
+            inbox.drain()  # judge (count) what is still queued; nothing is applied any more
         self.recorder.close()
+
+    def wait_for_predecessor(self, session) -> None:
+        """--rejoin: while this robot's previous process still holds its token (not yet noticed dead:
+        up to `runtime.lease` away from loopback), wait, so the world sees it go and come back."""
+        deadline = time.monotonic() + self.cfg.runtime.lease + self.cfg.runtime.startup_timeout
+        key = self.keys.token(ROLE, self.id)
+        said = False
+        while not process.stop_requested():
+            if not any(r.ok is not None for r in session.liveliness().get(key, timeout=1.0)):
+                time.sleep(2 * self.cfg.runtime.liveliness_grace)  # so the world sees it gone, then us
+                return
+            if not said:
+                self.log(f"robot {self.id}'s previous process is still up; waiting for it to go")
+                said = True
+            if time.monotonic() > deadline:
+                raise RuntimeError(f"robot {self.id} is still running (its liveliness token is up); not rejoining")
+            time.sleep(0.1)
+
+    def watch_liveliness(self) -> None:
+        """The world gone: stop (its clean end sends `stop` first). The broker gone: decide without
+        the radio, and as messages in flight died with it, resend everything once it is back. A
+        teammate back after it was gone: a new process, holding nothing of ours. Losses count only
+        while we are linked to the router (`ir2swarm.runtime.presence`)."""
+        came, went = self.presence.poll()
+        for role, ident in went:
+            if role == "world":
+                self.stop_reason = "world gone"
+            elif role == "broker" and self.broker_up:
+                self.broker_up = False
+                self.log(f"tick {self.obs_tick}: the comms broker is gone; deciding without radio")
+                self.forget_peers(range(getattr(self, "n", 0)), incoming=False)
+                if self.belief is not None and self.lockstep and self.obs_tick > self.decided_tick:
+                    # this tick's shares died with it (or never left): no `delivered` is coming
+                    self.stats["shares_lost_with_broker"] += len(self.connected)
+                    self.finish_tick()
+            elif role == "robot" and ident.isdigit() and int(ident) != self.id:
+                self.gone_peers.add(int(ident))
+        for role, ident in came:
+            if role == "broker" and not self.broker_up:
+                self.broker_up = True
+                self.radio_from_tick = self.obs_tick + 1
+                self.log(f"tick {self.obs_tick}: the comms broker is back")
+            elif role == "robot" and ident.isdigit() and int(ident) in self.gone_peers:
+                k = int(ident)
+                self.gone_peers.discard(k)
+                self.log(f"robot {k} is back; its next share from us is our whole belief and graph")
+                self.forget_peers([k], incoming=True)
+        if self.presence.cut_off_for() > self.cfg.runtime.router_timeout:
+            self.stop_reason = "router gone"
+
+    def forget_peers(self, peers, incoming: bool) -> None:
+        if self.belief is None:
+            return
+        for k in peers:
+            if k != self.id:
+                self.sharing.forget(k, incoming=incoming)
+                self.planner.forget(k)
+                self.stats["peers_forgotten"] += 1
 
     def handle(self, key: str, msg: wire.Message) -> None:
         if msg.kind == "stop" and msg.sender == "world/0":
@@ -138,6 +212,8 @@ class Agent:
         elif msg.kind == "obs" and msg.sender == "world/0" and key == self.keys.obs(self.id):
             if msg.tick > self.obs_tick:
                 self.on_obs(msg)
+            elif msg.tick == self.decided_tick and self.last_decision is not None:
+                self.pub_decision.put(self.last_decision)  # the world asks again: our answer was lost
         elif msg.kind == "share" and key == self.keys.rx(self.id) and msg.body["dst"] == self.id:
             if msg.sender_id != self.id:
                 self.shares.setdefault(msg.tick, []).append(msg)
@@ -153,17 +229,28 @@ class Agent:
         if self.belief is None:
             if b["start"] is None:
                 return  # joined late: without the start message there is no team to plan with
-            self.start(b["start"])
+            self.start(b["start"], msg.tick)
         t = self.obs_tick = msg.tick
         self.position = np.asarray(b["pose"], dtype=np.int32)
         self.distance = float(b["distance"])
         self.connected = sorted(int(m) for m in b["connected"] if 0 <= m < self.n and m != self.id)
         self.belief.observe(b["rows"], b["cols"], b["occupied"])
-        self.share(t)
-        if not self.lockstep:
+        if self.rejoin:
+            for j in self.connected:
+                if j not in self.restored_from:
+                    self.restored_from.add(j)
+                    self.resyncs.request(j)  # everything j knows (we hold nothing of it)
+        radio = self.broker_up and t >= self.radio_from_tick
+        if radio:
+            self.share(t)
+        else:  # shares wait (deltas resume from what each teammate holds); the tick_end lets a
+            # broker that is back before we noticed close this tick instead of timing out on it
+            self.stats["ticks_without_broker"] += 1
+            self.pub_tx.put(self.outbox.encode("tick_end", t, {"sent": 0}))
+        if not self.lockstep or not radio:
             self.finish_tick()
 
-    def start(self, start: dict) -> None:
+    def start(self, start: dict, tick: int) -> None:
         self.n = int(start["n_robots"])
         if self.id >= self.n:
             raise process.ConfigError(f"--id {self.id}: the world runs {self.n} robots")
@@ -173,12 +260,17 @@ class Agent:
         self.sharing = BeliefSharing(self.belief)
         self.resyncs = ResyncClient(lambda: self.session, self.keys, self.id, self.sharing, self.stats, self.cfg.runtime.tick_timeout,
                                     on_bad=self.bad_resync,
-                                    on_refused=lambda j, err: self.log(f"robot {j} refused a resync: {err}"))
+                                    on_refused=self.refused_resync)
         self.planner = team_planner(self.planner_name, self.id, self.n, shape, self.cfg, self.seed)
         starts = np.asarray(start["starts"], dtype=np.int32)
         # the relative start positions are known to everybody (as in the simulator's reset)
         self.teammates = {k: TeammateRecord(starts[k].copy(), 0, 0, {}) for k in range(self.n) if k != self.id}
-        self.log(f"{self.planner_name} planner, {self.n} robots, map {shape}")
+        self.log(f"{self.planner_name} planner, {self.n} robots, map {shape}"
+                 + (f"; rejoining at tick {tick}" if self.rejoin else ""))
+
+    def refused_resync(self, j: int, err: str) -> None:
+        self.log(f"robot {j} refused a resync: {err}")
+        self.restored_from.discard(j)  # --rejoin: ask again next time we are connected
 
     def own_record(self, t: int) -> TeammateRecord:
         return TeammateRecord(self.position.copy(), t, self.belief.free_cells, dict(self.intent))
@@ -255,8 +347,9 @@ class Agent:
         plan_cpu = (time.thread_time() - cpu0) * 1e3
         self.intent = dict(d.intent or {})
         target = None if d.target is None else (int(d.target[0]), int(d.target[1]))
-        self.pub_decision.put(self.outbox.encode("decision", t, {"target": target,
-                                                                 "free_cells": int(self.belief.free_cells)}))
+        self.last_decision = self.outbox.encode("decision", t, {"target": target,
+                                                                "free_cells": int(self.belief.free_cells)})
+        self.pub_decision.put(self.last_decision)
         self.plan_trace.append([t, round(self.plan_ms[-1], 3), round(plan_cpu, 3),
                                 round((time.perf_counter() - self.obs_clock[0]) * 1e3, 3),
                                 round((time.thread_time() - self.obs_clock[1]) * 1e3, 3)])
@@ -302,6 +395,7 @@ class Agent:
     def report(self) -> dict:
         ms = sorted(self.plan_ms)
         return {"id": self.id, "planner": self.planner_name, "stop": self.stop_reason or "signal",
+                "rejoined": self.rejoin, "restored_from": sorted(self.restored_from),
                 "decisions": len(self.plan_ms), "plan_ms_median": ms[len(ms) // 2] if ms else None,
                 "plan_trace": self.plan_trace,
                 "rejected": self.inbox.rejected, "rejected_by_reason": dict(self.inbox.rejected_by_reason),
@@ -311,8 +405,18 @@ class Agent:
 
 def serve(args: argparse.Namespace) -> int:
     agent = Agent(args)
-    with client_session(args.connect, process.credentials(args)) as session:
-        agent.run(session)
+    with client_session(args.connect, process.credentials(args), lease=agent.cfg.runtime.lease) as session:
+        try:
+            agent.run(session)
+        except RuntimeError as exc:
+            agent.log(f"error: {exc}")
+            return 1
     process.write_report(args.out, agent.name, agent.report())
+    if agent.stop_reason == "world gone":
+        agent.log("error: the world server is gone (its liveliness token dropped); stopping")
+        return 3
+    if agent.stop_reason == "router gone":
+        agent.log(f"error: no Zenoh router for {agent.cfg.runtime.router_timeout:.0f} s; stopping")
+        return 3
     agent.log(f"stopped ({agent.stop_reason or 'signal'}) after {len(agent.plan_ms)} decisions")
     return 0

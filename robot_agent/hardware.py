@@ -262,7 +262,7 @@ class HardwareRobot:
         self.keys = wire.Keys(cfg.robot.run)
         self.pose_key, self.grid_key, self.goal_key = (getattr(cfg.keys, k).replace("{id}", str(self.id))
                                                        for k in ("pose", "grid", "goal"))
-        self.outbox = wire.Outbox(ROLE, self.id)
+        self.outbox = wire.Outbox(ROLE, self.id, wire.incarnation_seq())
         self.out = out
         self.belief = Belief(self.frame.shape)
         self.sharing = BeliefSharing(self.belief)

@@ -52,6 +52,7 @@ class ResyncClient:
                                          "wrong_key" if msg.kind != "resync" else "spoofed")
                 self.sharing.apply_resync(j, wire.belief_delta(msg.body, self.sharing.belief.shape))
                 self.stats["resyncs"] += 1
+                self.stats["resync_bytes"] = self.stats.get("resync_bytes", 0) + len(msg.raw)
             except (wire.WireError, ValueError) as exc:
                 self.last_reason = getattr(exc, "reason", "malformed")
                 self.on_bad(j, f"bad resync from robot {j}: {exc}")

@@ -52,6 +52,15 @@ class BeliefSharing:
             if k in self.held:
                 self._settled[k] = self.belief.version
 
+    def forget(self, peer: int, incoming: bool = False) -> None:
+        """`peer` may hold none of what we sent (it restarted, or the radio went down with messages in
+        flight): the next delta to it is our whole belief. `incoming`: its belief restarted too (a new
+        process numbers versions from 0 again), so forget what we hold of it as well."""
+        self.held.pop(peer, None)
+        self._settled.pop(peer, None)
+        if incoming:
+            self.have.pop(peer, None)
+
     def incoming(self, sender: int, delta: BeliefDelta) -> bool:
         """Merge a teammate's delta; False when it shows a gap (then `resync_from(sender)`)."""
         self.belief.apply_delta(delta)

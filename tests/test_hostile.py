@@ -215,7 +215,9 @@ def test_fuzzing_a_live_run_changes_nothing(small_map, tmp_path):  # noqa: F811
     map_path, base_cfg = small_map
     cfg_path = tmp_path / "hostile.yaml"
     assert base_cfg.read_text().rstrip().splitlines()[-2] == "runtime:"  # the caps go under it
-    cfg_path.write_text(base_cfg.read_text() + "  max_message_bytes:\n" + "".join(f"    {k}: {v}\n" for k, v in CAPS.items()))
+    # ticks paced at >= 0.4 s (same results), so the run outlasts the whole fuzz on a busy machine
+    cfg_path.write_text(base_cfg.read_text() + "  min_tick: 0.4\n  max_message_bytes:\n"
+                        + "".join(f"    {k}: {v}\n" for k, v in CAPS.items()))
     run_dir = tmp_path / "run"
     endpoint = free_loopback_endpoint()
     router = open_router(endpoint)
@@ -247,13 +249,13 @@ def test_fuzzing_a_live_run_changes_nothing(small_map, tmp_path):  # noqa: F811
             batch.append((key, payload))
             if len(batch) == 250:  # in bursts, so the processes' queues never fill up
                 for k, p in batch:
-                    router.put(k, p)
+                    router.put(k, p, congestion_control=zenoh.CongestionControl.BLOCK)  # never dropped on the way: every payload must be judged
                 sent += len(batch)
                 batch = []
                 take()
                 time.sleep(0.03)
         for k, p in batch:
-            router.put(k, p)
+            router.put(k, p, congestion_control=zenoh.CongestionControl.BLOCK)  # never dropped on the way: every payload must be judged
         sent += len(batch)
         for k in range(ROBOTS):  # resync queries with nonsense parameters, too
             for params in ("since=abc;from=x", "since=-5;from=99", ""):

@@ -105,7 +105,8 @@ def test_launch_matches_eval(small_map, tmp_path, planner):
 
 
 @pytest.mark.slow
-def test_launch_stops_when_a_robot_dies(small_map, tmp_path):
+def test_launch_goes_on_when_a_robot_dies(small_map, tmp_path):
+    """A robot killed mid-run is lost, not fatal: the other finishes the map alone."""
     map_path, _ = small_map
     run_dir = tmp_path / "run"
     proc = subprocess.Popen([sys.executable, "-m", "ir2swarm.cli", "launch", "--no-progress", "--robots", "2",
@@ -123,8 +124,10 @@ def test_launch_stops_when_a_robot_dies(small_map, tmp_path):
         out, _ = proc.communicate(timeout=60)
     finally:
         _kill_group(proc.pid)
-    assert proc.returncode == 1, out[-3000:]
-    assert "robot-1" in out
+    assert proc.returncode == 0, out[-3000:]
+    assert "robot-1 exited with -9" in out and "lost: robot-1" in out
     assert_no_survivors(run_dir)
     summary = json.loads((run_dir / "summary.json").read_text())
-    assert summary["reason"] == "process died"
+    assert summary["reason"] == "finished" and summary["success"]
+    assert [r["status"] for r in summary["robots"]] == ["done", "lost"]
+    assert summary["robots"][1]["lost_tick"] is not None

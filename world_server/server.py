@@ -20,6 +20,7 @@ from ir2swarm import wire
 from ir2swarm.comms import components
 from ir2swarm.maps import KINDS, generate, load_map
 from ir2swarm.runtime import process, validate
+from ir2swarm.runtime.presence import Presence, router_connected
 from ir2swarm.runtime.session import Inbox, client_session, publisher, wait_for_tokens
 from ir2swarm.runtime.seeds import episode_seed_for_run
 from ir2swarm.sim import Simulator
@@ -76,11 +77,19 @@ class World:
         self.n = len(self.sim.robots)
         self.keys = wire.Keys(args.run)
         self.out = args.out
-        self.outbox = wire.Outbox(ROLE)
+        self.outbox = wire.Outbox(ROLE, 0, wire.incarnation_seq())
         self.scans = [self.sim.lidar.scan(r.position) for r in self.sim.robots]  # what reset sensed
         self.free_cells = [0] * self.n
         self.status = ["running"] * self.n
         self.alive = set(range(self.n))
+        self.starts = self.sim.positions().astype(np.int32)  # what every robot knows of the team at start
+        self.lost_tick: dict[int, int] = {}  # robot -> tick its liveliness token dropped (last time)
+        self.lost_at: dict[int, float] = {}  # robot -> unix time the world noticed (detection latency)
+        self.rejoined_tick: dict[int, int] = {}
+        self.needs_start: set[int] = set()  # rejoined robots: their next observation carries the start
+        self.broker_up = True
+        self.broker_outages: list[list[int | None]] = []  # [tick down, tick back (None: still down)]
+        self.tick = 0
         self.late = [0] * self.n  # ticks a robot did not answer in time
         self.tick_ms: list[float] = []
         # per tick [wall, simulation (links, moves, scans), this thread's CPU] ms: `ir2swarm bench runtime`
@@ -96,7 +105,8 @@ class World:
         self.inbox = inbox = Inbox(session, [keys.decision("*")], log=self.log,
                                    context=validate.Context(keys, self.n, self.gt.shape),
                                    caps=wire.message_caps(rt.max_message_bytes))
-        lv = session.liveliness().declare_subscriber(keys.tokens, zenoh.handlers.FifoChannel(1024), history=True)
+        self.presence = Presence(session, keys.tokens, rt.liveliness_grace)
+        self.session = session
         self.pub_obs = [publisher(session, keys.obs(k)) for k in range(self.n)]
         self.pub_links = publisher(session, keys.links)
         self.pub_progress = publisher(session, keys.progress)
@@ -121,10 +131,18 @@ class World:
         try:
             while not process.stop_requested():
                 t0, cpu0 = time.perf_counter(), time.thread_time()
+                self.tick = t
+                if not self.wait_router():
+                    reason = "router gone"
+                    break
+                self.watch_liveliness()
                 links = self.publish_tick(t)
-                targets = self.collect(t, inbox, lv)
+                targets = self.collect(t, inbox)
+                if rt.lockstep and rt.min_tick > 0:  # paced for watching; the same ticks either way
+                    time.sleep(max(0.0, rt.min_tick - (time.perf_counter() - t0)))
                 explored = [c / self.gt.free_count for c in self.free_cells]
-                done = all(e >= self.cfg.sim.done_fraction for e in explored)
+                # the task is the live team's: a lost robot's map stops growing with it
+                done = bool(self.alive) and all(explored[k] >= self.cfg.sim.done_fraction for k in self.alive)
                 truncated = not done and t >= self.cfg.sim.max_steps
                 self.progress(t, explored, links, done)
                 if done or truncated:
@@ -145,6 +163,7 @@ class World:
             for _ in range(3):  # DROP congestion control: say it more than once
                 pub_control.put(self.outbox.encode("stop", t, {"reason": reason, "success": success}))
             token.undeclare()
+            inbox.drain()  # judge (count) what is still queued; nothing is applied any more
         self.recorder.close()
         return self.report(t, reason, explored)
 
@@ -152,20 +171,23 @@ class World:
         positions = self.sim.positions()
         s0 = time.perf_counter()
         links = self.sim.model.links(self.gt.free, positions.astype(np.float64))
+        gone = [k for k in range(self.n) if k not in self.alive]
+        if gone:  # a lost robot's radio relays nothing (it may lie where it died, its process is not there)
+            links = links.copy()
+            links[gone, :] = False
+            links[:, gone] = False
+            links[gone, gone] = True
         comps = components(links)
         self.links_ms = (time.perf_counter() - s0) * 1e3
         comp_of = {m: c for c in comps for m in c}
-        self.pub_links.put(self.outbox.encode("links", t, {"links": links, "positions": positions,
-                                                          "robots": sorted(self.alive)}))
-        start = None
-        if t == 0:
-            start = {"n_robots": self.n, "shape": list(self.gt.shape), "starts": positions.astype(np.int32)}
-        self._obs = []
-        for k, r in enumerate(self.sim.robots):
-            rows, cols, occ = self.scans[k]
-            body = {"pose": r.position.astype(np.int32), "distance": float(r.distance), "rows": rows, "cols": cols,
-                    "occupied": np.asarray(occ, bool), "connected": [m for m in comp_of[k] if m != k], "start": start}
-            self._obs.append(self.outbox.encode("obs", t, body))
+        self._links = self.outbox.encode("links", t, {"links": links, "positions": positions,
+                                                      "robots": sorted(self.alive)})
+        self.pub_links.put(self._links)
+        self._comp_of = comp_of
+        self._obs_start = {k for k in range(self.n) if t == 0 or k in self.needs_start}
+        self._obs = [self.encode_obs(t, k, with_start=k in self._obs_start) for k in range(self.n)]
+        self.needs_start.clear()
+        for k in range(self.n):
             self.pub_obs[k].put(self._obs[k])
         self.recorder.set_tick(t)
         self.recorder.links(positions, links)
@@ -173,7 +195,30 @@ class World:
             self.recorder.trajectory(k, r.position)
         return links
 
-    def collect(self, t: int, inbox: Inbox, lv) -> list:
+    def wait_router(self) -> bool:
+        """Hold the clock while cut off from the router (nobody hears a tick); False after
+        `runtime.router_timeout` without it."""
+        if router_connected(self.session):
+            return True
+        self.log(f"tick {self.tick}: no Zenoh router; holding the clock")
+        deadline = time.monotonic() + self.cfg.runtime.router_timeout
+        while time.monotonic() < deadline and not process.stop_requested():
+            time.sleep(0.1)
+            if router_connected(self.session):
+                self.log(f"tick {self.tick}: the router is back")
+                return True
+        return False
+
+    def encode_obs(self, t: int, k: int, with_start: bool) -> bytes:
+        r = self.sim.robots[k]
+        rows, cols, occ = self.scans[k]
+        start = {"n_robots": self.n, "shape": list(self.gt.shape), "starts": self.starts} if with_start else None
+        body = {"pose": r.position.astype(np.int32), "distance": float(r.distance), "rows": rows, "cols": cols,
+                "occupied": np.asarray(occ, bool), "connected": [m for m in self._comp_of[k] if m != k],
+                "start": start}
+        return self.outbox.encode("obs", t, body)
+
+    def collect(self, t: int, inbox: Inbox) -> list:
         """Decisions for tick t: every live robot (lockstep, bounded) or what came in one period."""
         rt = self.cfg.runtime
         targets: list = [None] * self.n
@@ -182,15 +227,23 @@ class World:
         period_end = start + (1.0 / rt.realtime_hz if not rt.lockstep else rt.tick_timeout)
         last_send = start
         while not process.stop_requested():
-            self.watch_liveliness(lv)
+            self.watch_liveliness(mid_tick=True)
             if rt.lockstep and self.alive <= answered:
                 break
             now = time.monotonic()
+            if rt.lockstep and now >= period_end and not router_connected(self.session):
+                # cut off from the router: the robots cannot answer; hold the tick (bounded)
+                if not self.wait_router():
+                    break
+                period_end = time.monotonic() + rt.tick_timeout
+                continue
             if now >= period_end:
                 break
-            if rt.lockstep and now - last_send >= rt.resend_after:  # same seq: a duplicate to those that have it
+            if rt.lockstep and now - last_send >= rt.resend_after:
+                # a fresh copy (new seq): a robot whose answer was lost answers again
                 for k in self.alive - answered:
-                    self.pub_obs[k].put(self._obs[k])
+                    self.pub_obs[k].put(self.encode_obs(t, k, with_start=k in self._obs_start))
+                self.pub_links.put(self._links)  # a broker (re)started mid-tick missed it
                 last_send = now
             for _key, msg in inbox.poll(min(0.05, period_end - now)):
                 k = msg.sender_id
@@ -206,15 +259,42 @@ class World:
             self.log(f"tick {t}: no answer from robots {sorted(self.alive - answered)} in {rt.tick_timeout} s")
         return targets
 
-    def watch_liveliness(self, lv) -> None:
-        while (sample := lv.try_recv()) is not None:
-            parsed = wire.parse_token(str(sample.key_expr))
-            if parsed and parsed[0] == "robot" and sample.kind == zenoh.SampleKind.DELETE:
-                k = int(parsed[1])
-                if k in self.alive:
-                    self.alive.discard(k)
-                    self.status[k] = "lost"
-                    self.log(f"robot {k} is gone (liveliness token dropped)")
+    def watch_liveliness(self, mid_tick: bool = False) -> None:
+        """Robots lost (token gone: at once when a link closes, else after the lease) and back
+        (`robot_agent --rejoin`); broker outages; router outages (`ir2swarm.runtime.presence`)."""
+        outages = self.presence.outages
+        came, went = self.presence.poll()
+        if self.presence.outages > outages:
+            self.log(f"tick {self.tick}: lost the Zenoh router; waiting for it (runtime.router_timeout)")
+        for role, ident in went + came:
+            if not ident.isdigit():
+                continue
+            k, gone = int(ident), (role, ident) in went
+            if role == "broker" and k == 0:
+                if gone and self.broker_up:
+                    self.broker_up = False
+                    self.broker_outages.append([self.tick, None])
+                    self.log(f"tick {self.tick}: the comms broker is gone; robots run without radio")
+                elif not gone and not self.broker_up:
+                    self.broker_up = True
+                    self.broker_outages[-1][1] = self.tick
+                    self.log(f"tick {self.tick}: the comms broker is back")
+            if role != "robot" or not 0 <= k < self.n:
+                continue
+            if gone and k in self.alive:
+                self.alive.discard(k)
+                self.status[k] = "lost"
+                self.lost_tick[k], self.lost_at[k] = self.tick, time.time()
+                self.log(f"tick {self.tick}: robot {k} is lost (liveliness token gone)")
+            elif not gone and k not in self.alive and self.status[k] == "lost":
+                self.alive.add(k)
+                self.status[k] = "rejoined"
+                self.rejoined_tick[k] = self.tick
+                self.needs_start.add(k)
+                self.log(f"tick {self.tick}: robot {k} rejoined")
+                if mid_tick:  # it gets this tick's observation now, with the start
+                    self._obs_start.add(k)
+                    self.pub_obs[k].put(self.encode_obs(self.tick, k, with_start=True))
 
     def advance(self, targets: list) -> None:
         for k, target in enumerate(targets):
@@ -239,18 +319,21 @@ class World:
             status = self.status[k] if self.status[k] != "running" else ("done" if reason == "done" else reason)
             robots.append({"id": k, "distance": round(r.distance, 2), "explored": round(100.0 * explored[k], 3),
                            "explored_self": round(100.0 * r.sensed_free / self.gt.free_count, 3),
-                           "collisions": r.collisions, "late_ticks": self.late[k], "status": status})
+                           "collisions": r.collisions, "late_ticks": self.late[k], "status": status,
+                           "lost_tick": self.lost_tick.get(k), "lost_at": self.lost_at.get(k),
+                           "rejoined_tick": self.rejoined_tick.get(k)})
         ms = sorted(self.tick_ms)
         return {"map": self.gt.name, "seed": self.seed, "success": reason == "done", "steps": t, "reason": reason,
                 "robots": robots, "tick_ms_median": ms[len(ms) // 2] if ms else None,
                 "rejected": self.inbox.rejected, "rejected_by_reason": dict(self.inbox.rejected_by_reason),
                 "duplicates": self.inbox.duplicates,
-                "tick_ms_mean": sum(ms) / len(ms) if ms else None, "tick_trace": self.tick_trace}
+                "tick_ms_mean": sum(ms) / len(ms) if ms else None, "tick_trace": self.tick_trace,
+                "broker_outages": self.broker_outages, "router_outages": self.presence.outages}
 
 
 def serve(args: argparse.Namespace) -> int:
     world = World(args)
-    with client_session(args.connect, process.credentials(args)) as session:
+    with client_session(args.connect, process.credentials(args), lease=world.cfg.runtime.lease) as session:
         try:
             report = world.run(session)
         except RuntimeError as exc:

@@ -67,6 +67,10 @@ class Planner(ABC):
     def receive(self, sender: int, payload: Any) -> None:
         """Fold in what a connected teammate shared."""
 
+    def forget(self, peer: int) -> None:
+        """What we sent `peer` may not have arrived (its process restarted, the radio was down):
+        the next `share(peer)` starts from scratch."""
+
 
 def check_params(name: str, params: dict, defaults: dict, prefix: str = "planner") -> dict:
     """Planner knobs from a config: unknown keys and wrong types are errors naming the key

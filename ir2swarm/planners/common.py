@@ -113,6 +113,9 @@ class GraphPlanner(Planner):
         self._sent[peer] = self.graph.version
         return {"nodes": xy, "edges": edges} if len(xy) else None
 
+    def forget(self, peer: int) -> None:
+        self._sent.pop(peer, None)
+
     def receive(self, sender: int, payload: Any) -> None:
         if payload:
             self.graph.merge(np.asarray(payload["nodes"]), np.asarray(payload["edges"]))

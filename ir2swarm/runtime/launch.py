@@ -107,6 +107,8 @@ class Launch:
         self.keys = wire.Keys(run_id)
         self.children: dict[tuple[str, int], mp.Process] = {}
         self._gone: dict[tuple[str, int], float] = {}
+        self.lost: dict[tuple[str, int], int] = {}  # robots that died mid-run -> exit code
+        self.broker_restarts = 0
         self.credentials: dict = {}  # process name -> security.Credentials, with --secure
 
     def argv(self, role: str, ident: int, endpoint: str) -> list[str]:
@@ -150,7 +152,7 @@ class Launch:
             security = None
             if getattr(a, "secure", False):
                 endpoint, security = self.make_credentials(endpoint)
-            router = open_router(endpoint, security)
+            router = open_router(endpoint, security, lease=rt.lease)
             session = router  # the router session also serves launch's own subscriptions
         else:
             session = zenoh.open(session_config("client", connect=endpoint))
@@ -169,8 +171,12 @@ class Launch:
         except KeyboardInterrupt:
             reason, code = "interrupted", 130
         finally:
-            for p in self.children.values():  # ask them all to stop (the world then sends its stop)
-                if p.is_alive() and reason != "finished":
+            # ask them all to stop (the world then sends its stop); when the world died, the others
+            # notice by themselves (its liveliness token) and exit with their own message and code
+            world = self.children.get(("world", 0))
+            world_died = world is not None and world.exitcode not in (None, 0)
+            for p in self.children.values():
+                if p.is_alive() and reason != "finished" and not world_died:
                     p.terminate()
             self.stop_children(rt.grace)
             for sig, handler in old_handlers.items():
@@ -180,13 +186,17 @@ class Launch:
                 session.close()
             except Exception:
                 pass
-        summary = build_summary(self.run_dir, self.run_id, self.children_info(), reason, wall)
+        summary = build_summary(self.run_dir, self.run_id, self.children_info(), reason, wall,
+                                broker_restarts=self.broker_restarts)
         (self.run_dir / "summary.json").write_text(json.dumps(summary, indent=1))
         self.merge_recordings()
         failed = [f"{r}-{i}: exit {p.exitcode}" for (r, i), p in self.children.items()
-                  if p.exitcode not in (0, None) and reason != "interrupted"]
+                  if p.exitcode not in (0, None) and reason != "interrupted" and (r, i) not in self.lost]
+        lost = [f"robot-{i}" for (_r, i) in self.lost]
         print(f"{reason}: success={summary['success']} steps={summary['steps']} in {wall:.1f} s; "
-              f"{self.run_dir / 'summary.json'}" + (f"; failed: {', '.join(failed)}" if failed else ""),
+              f"{self.run_dir / 'summary.json'}" + (f"; failed: {', '.join(failed)}" if failed else "")
+              + (f"; lost: {', '.join(lost)}" if lost else "")
+              + (f"; broker restarted {self.broker_restarts}x" if self.broker_restarts else ""),
               file=sys.stderr)
         if code == 0 and failed:
             code = 1
@@ -202,32 +212,57 @@ class Launch:
         return security.tls_endpoint(tcp_endpoint), security.RouterSecurity(router, acl)
 
     def start_children(self, endpoint: str) -> None:
+        self.endpoint = endpoint
+        for role, ident in [("broker", 0)] + [("robot", k) for k in range(self.n)] + [("world", 0)]:
+            self.spawn(role, ident)
+
+    def spawn(self, role: str, ident: int) -> None:
         from ir2swarm.runtime.process import child_entry
         import os
 
-        ctx = mp.get_context("spawn")
-        roles = [("broker", 0)] + [("robot", k) for k in range(self.n)] + [("world", 0)]
-        for role, ident in roles:
-            name = role if role != "robot" else f"robot-{ident}"
-            log_path = str(self.run_dir / f"{name}.log")
-            p = ctx.Process(target=child_entry, name=name, daemon=True,
-                            args=(MODULES[role], self.argv(role, ident, endpoint), log_path, os.getpid()))
-            p.start()
-            self.children[(role, ident)] = p
+        name = role if role != "robot" else f"robot-{ident}"
+        log_path = str(self.run_dir / f"{name}.log")  # appended to: a restarted broker keeps its history
+        p = mp.get_context("spawn").Process(target=child_entry, name=name, daemon=True,
+                                            args=(MODULES[role], self.argv(role, ident, self.endpoint), log_path,
+                                                  os.getpid()))
+        p.start()
+        self.children[(role, ident)] = p
 
-    def dead_child(self) -> str | None:
-        """A child that failed, or that left while the world still runs (the world's stop makes
-        the others exit a moment before the world itself: that gets `runtime.grace` seconds)."""
+    def dead_child(self, running: bool = False) -> str | None:
+        """Why the run must stop, or None. At startup any death is fatal. While the world runs
+        (`running`), a robot that dies is lost, not fatal (the world carries on without it and it
+        may rejoin); a dead broker is restarted up to `runtime.broker_restarts` times; the world's
+        death is always fatal, and is named first when several died together (it is the cause).
+        The world's stop makes the others exit a moment before the world itself: a clean exit
+        gets `runtime.grace` seconds before it counts."""
         now = time.monotonic()
-        for (role, ident), p in self.children.items():
-            if p.exitcode is None:
+        world = self.children[("world", 0)]
+        order = {"world": 0, "broker": 1, "robot": 2}
+        for (role, ident), p in sorted(self.children.items(), key=lambda kv: (order[kv[0][0]], kv[0][1])):
+            if p.exitcode is None or (role, ident) in self.lost:
                 continue
+            if p.exitcode == 0 and role != "world" and now - self._gone.setdefault((role, ident), now) <= self.cfg.runtime.grace:
+                continue
+            if running and world.exitcode is None and role == "robot":
+                self.lost[(role, ident)] = p.exitcode
+                print(f"\nwarning: robot-{ident} exited with {p.exitcode}; the others go on. Bring it back "
+                      f"with: python -m robot_agent --rejoin {' '.join(self.argv('robot', ident, self.endpoint))}",
+                      file=sys.stderr)
+                continue
+            if running and world.exitcode is None and role == "broker":
+                if self.broker_restarts < self.cfg.runtime.broker_restarts:
+                    self.broker_restarts += 1
+                    print(f"\nwarning: the comms broker exited with {p.exitcode}; restarting it "
+                          f"({self.broker_restarts}/{self.cfg.runtime.broker_restarts})", file=sys.stderr)
+                    self._gone.pop((role, ident), None)
+                    self.spawn("broker", 0)
+                    self.write_processes()
+                    continue
+                return f"broker-0 exited with {p.exitcode} (restarted {self.broker_restarts} times already)"
             if p.exitcode != 0:
                 return f"{role}-{ident} exited with {p.exitcode}"
-            if role != "world" and self.children[("world", 0)].exitcode is None:
-                first = self._gone.setdefault((role, ident), now)
-                if now - first > self.cfg.runtime.grace:
-                    return f"{role}-{ident} exited while the world was running"
+            if role != "world" and world.exitcode is None:
+                return f"{role}-{ident} exited while the world was running"
         return None
 
     def wait_up(self, session, timeout: float) -> bool:
@@ -247,7 +282,8 @@ class Launch:
 
     def write_processes(self) -> None:
         procs = [{"role": r, "id": i, "pid": p.pid} for (r, i), p in self.children.items()]
-        (self.run_dir / "processes.json").write_text(json.dumps({"run": self.run_id, "processes": procs}, indent=1))
+        info = {"run": self.run_id, "connect": self.endpoint, "processes": procs}
+        (self.run_dir / "processes.json").write_text(json.dumps(info, indent=1))
 
     def follow(self, inbox: Inbox) -> str:
         """Progress bar until the world finishes; 'finished' or why the run stopped early."""
@@ -269,7 +305,7 @@ class Launch:
                         bar.set_postfix(explored=f"{b['explored']:.1f}%", links=b["links"], refresh=False)
                 if self.interrupted:
                     return "interrupted"
-                if (dead := self.dead_child()) is not None:
+                if (dead := self.dead_child(running=True)) is not None:
                     print(f"\nerror: {dead}; stopping the run", file=sys.stderr)
                     return "process died"
                 if world.exitcode == 0:

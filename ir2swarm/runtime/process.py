@@ -123,8 +123,8 @@ class _NoRecorder:
         return lambda *a, **k: None
 
 
-def make_recorder(run: str, role: str, out: str | None, live: bool = False) -> Any:
-    """This process's recorder, writing RUN_DIR/<role>.rrd; a no-op without --out or recording.py."""
+def make_recorder(run: str, role: str, out: str | None, live: bool = False, file_name: str | None = None) -> Any:
+    """This process's recorder, writing RUN_DIR/<file_name or role>.rrd; a no-op without --out or recording.py."""
     if not out:
         return _NoRecorder()
     try:
@@ -132,7 +132,7 @@ def make_recorder(run: str, role: str, out: str | None, live: bool = False) -> A
     except ImportError:
         return _NoRecorder()
     try:
-        return Recorder(run, role, str(Path(out) / f"{role}.rrd"), live=live)
+        return Recorder(run, role, str(Path(out) / f"{file_name or role}.rrd"), live=live)
     except Exception as exc:  # a viewer that is not there must not stop the run
         log(role, f"recording off: {exc}")
         return _NoRecorder()

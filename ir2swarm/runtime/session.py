@@ -23,7 +23,7 @@ CHANNEL_CAPACITY = 4096  # messages per subscriber queue; a full queue back-pres
 
 
 def session_config(mode: str = "client", connect: str | None = None, listen: str | None = None,
-                   security=None) -> zenoh.Config:
+                   security=None, lease: float | None = None) -> zenoh.Config:
     """security: None (plain TCP), a client's `security.Credentials` or the router's `security.RouterSecurity`."""
     if mode not in ("client", "peer", "router"):
         raise ValueError(f"zenoh mode {mode!r}")
@@ -35,6 +35,8 @@ def session_config(mode: str = "client", connect: str | None = None, listen: str
         conf.insert_json5("connect/endpoints", json.dumps([connect]))
     if listen:
         conf.insert_json5("listen/endpoints", json.dumps([listen]))
+    if lease is not None:  # how long a silent peer counts as alive (runtime.lease); keep-alives at 1/4 of it
+        conf.insert_json5("transport/link/tx/lease", json.dumps(max(1, int(lease * 1000))))
     if security is not None:
         from ir2swarm.runtime import security as sec
 
@@ -49,14 +51,14 @@ def free_loopback_endpoint() -> str:
         return f"tcp/127.0.0.1:{s.getsockname()[1]}"
 
 
-def open_router(endpoint: str, security=None) -> zenoh.Session:
-    return zenoh.open(session_config("router", listen=endpoint, security=security))
+def open_router(endpoint: str, security=None, lease: float | None = None) -> zenoh.Session:
+    return zenoh.open(session_config("router", listen=endpoint, security=security, lease=lease))
 
 
 @contextmanager
-def client_session(connect: str, security=None) -> Iterator[zenoh.Session]:
+def client_session(connect: str, security=None, lease: float | None = None) -> Iterator[zenoh.Session]:
     """A client session to the router at `connect`, closed on every exit path."""
-    conf = session_config("client", connect=connect, security=security)
+    conf = session_config("client", connect=connect, security=security, lease=lease)
     try:
         session = zenoh.open(conf)
     except zenoh.ZError as exc:

@@ -15,24 +15,28 @@ def _read(path: Path) -> dict:
         return {}
 
 
-def build_summary(run_dir: Path, run_id: str, children: dict, reason: str, wall_s: float) -> dict:
+def build_summary(run_dir: Path, run_id: str, children: dict, reason: str, wall_s: float,
+                  broker_restarts: int = 0) -> dict:
     world = _read(run_dir / "world.json")
     broker = _read(run_dir / "broker.json")
     robots_out = []
     rejected = int(broker.get("rejected", 0)) + int(world.get("rejected", 0))
     by_reason = Counter(broker.get("rejected_by_reason", {})) + Counter(world.get("rejected_by_reason", {}))
-    bytes_ = {"map_delta": 0, "graph_delta": 0, "full_map_equivalent": 0}
+    bytes_ = {"map_delta": 0, "graph_delta": 0, "full_map_equivalent": 0, "resync": 0}
     for r in world.get("robots", []):
         k = r["id"]
         agent = _read(run_dir / f"robot-{k}.json")
         for key in bytes_:
-            bytes_[key] += int(agent.get(key, 0))
+            bytes_[key] += int(agent.get(key if key != "resync" else "resync_bytes", 0))
         rejected += int(agent.get("rejected", 0))
         by_reason += Counter(agent.get("rejected_by_reason", {}))
         robots_out.append({"id": k, "pid": children.get(f"robot-{k}", {}).get("pid"), "distance": r["distance"],
                            "explored": r["explored"], "status": r["status"],
                            "explored_self": r.get("explored_self"), "plan_ms": agent.get("plan_ms_median"),
-                           "resyncs": agent.get("resyncs", 0)})
+                           "resyncs": agent.get("resyncs", 0), "lost_tick": r.get("lost_tick"),
+                           "rejoined_tick": r.get("rejoined_tick"),
+                           "ticks_without_broker": agent.get("ticks_without_broker", 0),
+                           "shares_lost_with_broker": agent.get("shares_lost_with_broker", 0)})
     return {
         "run": run_id,
         "reason": reason,
@@ -51,4 +55,8 @@ def build_summary(run_dir: Path, run_id: str, children: dict, reason: str, wall_
                      # every process's rejected messages by reason (wire.REASONS); never applied
                      "rejected_by_reason": dict(sorted(by_reason.items()))},
         "bytes": bytes_,
+        # comms broker faults: [tick down, tick back] as the world saw them; shares a robot held back
+        # while it was down are not lost (the next delta carries them), messages in flight were
+        "broker": {"restarts": broker_restarts, "outages": world.get("broker_outages", []),
+                   "first_tick": broker.get("first_tick")},
     }

@@ -1,0 +1,239 @@
+"""Faults in a live swarm, with real processes on loopback: a robot killed and rejoining, the comms
+broker killed (launch restarts it), the world server killed. Every run has a hard timeout and its
+whole process group is killed afterwards, so nothing hangs or lingers."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import psutil
+import pytest
+import zenoh
+
+from ir2swarm import wire
+from ir2swarm.maps import generate
+from ir2swarm.maps.io import save_png
+from ir2swarm.runtime.session import Inbox, session_config
+
+ROBOTS = 3
+TIMEOUT = 150  # s per run; a run takes ~15 s on 2 busy cores
+
+
+@pytest.fixture(scope="module")
+def setup(tmp_path_factory):
+    d = tmp_path_factory.mktemp("faults")
+    path = d / "small.png"
+    save_png(generate("hybrid", 5, width=250, height=250, rooms=(6, 8), long=(1, 2)), path)
+    cfg = d / "faults.yaml"
+    cfg.write_text("comms:\n  model: proximity\n  range: 40.0\nruntime:\n  tick_timeout: 20.0\n")
+    return path, cfg
+
+
+class Run:
+    """One `ir2swarm launch` in its own process group, watched over Zenoh from the test."""
+
+    def __init__(self, tmp_path: Path, map_path: Path, cfg: Path, extra=()):
+        self.dir = tmp_path / "run"
+        self.proc = subprocess.Popen(
+            [sys.executable, "-m", "ir2swarm.cli", "launch", "--no-progress", "--robots", str(ROBOTS), "--map",
+             str(map_path), "--config", str(cfg), "--planner", "nearest", "--max-steps", "150", "--out",
+             str(self.dir), *extra],
+            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, start_new_session=True)
+        self.deadline = time.monotonic() + TIMEOUT
+        self.extra: list[subprocess.Popen] = []
+        self.session = None
+
+    def processes(self) -> dict:
+        path = self.dir / "processes.json"
+        while not path.exists():
+            self.check_time()
+            time.sleep(0.1)
+        info = json.loads(path.read_text())
+        return info
+
+    def pid(self, role: str, ident: int = 0) -> int:
+        procs = self.processes()["processes"]
+        return next(p["pid"] for p in procs if p["role"] == role and p["id"] == ident)
+
+    def wait_tick(self, tick: int) -> None:
+        """Block until the world reports `tick` (its progress messages)."""
+        info = self.processes()
+        if self.session is None:
+            self.session = zenoh.open(session_config("client", connect=info["connect"]))
+            self.inbox = Inbox(self.session, [wire.Keys(info["run"]).progress])
+        while True:
+            self.check_time()
+            if any(m.tick >= tick for _k, m in self.inbox.poll(0.1)):
+                return
+
+    def check_time(self) -> None:
+        if time.monotonic() > self.deadline:
+            pytest.fail(f"run did not get there in {TIMEOUT} s:\n{self.output()[-3000:]}")
+        if self.proc.poll() is not None and not (self.dir / "summary.json").exists():
+            pytest.fail(f"launch exited early ({self.proc.returncode}):\n{self.output()[-3000:]}")
+
+    def finish(self) -> tuple[int, dict, str]:
+        try:
+            out, _ = self.proc.communicate(timeout=max(1.0, self.deadline - time.monotonic()))
+        except subprocess.TimeoutExpired:
+            self.close()
+            pytest.fail(f"launch did not finish in {TIMEOUT} s")
+        self._out = out
+        return self.proc.returncode, json.loads((self.dir / "summary.json").read_text()), out
+
+    def output(self) -> str:
+        return getattr(self, "_out", "")
+
+    def close(self) -> None:
+        if self.session is not None:
+            self.session.close()
+            self.session = None
+        for p in [self.proc, *self.extra]:
+            try:
+                os.killpg(p.pid, signal.SIGKILL)
+            except (ProcessLookupError, PermissionError):
+                pass
+            p.wait(5)
+
+
+@pytest.fixture
+def run_factory(tmp_path, setup):
+    runs = []
+
+    def make(extra=()):
+        runs.append(Run(tmp_path, *setup, extra=extra))
+        return runs[-1]
+
+    yield make
+    for r in runs:
+        r.close()
+
+
+def no_survivors(pids) -> None:
+    deadline = time.monotonic() + 5
+    alive = list(pids)
+    while alive and time.monotonic() < deadline:
+        alive = [p for p in alive if psutil.pid_exists(p) and psutil.Process(p).status() != psutil.STATUS_ZOMBIE]
+        time.sleep(0.1)
+    assert not alive, f"processes left behind: {alive}"
+
+
+@pytest.mark.slow
+def test_killed_robot_is_lost_within_a_second_and_rejoins(run_factory):
+    run = run_factory()
+    info = run.processes()  # every process is up
+    # the rejoining agent starts while robot 1 lives: it waits for its predecessor's token to go
+    log = run.dir / "rejoin.log"
+    with open(log, "w") as f:
+        rejoin = subprocess.Popen(
+            [sys.executable, "-m", "robot_agent", "--rejoin", "--id", "1", "--planner", "nearest", "--connect",
+             info["connect"], "--run", info["run"], "--out", str(run.dir), *run_config_args(run)],
+            stdout=f, stderr=subprocess.STDOUT, text=True, start_new_session=True)
+    run.extra.append(rejoin)
+    while "still up; waiting" not in log.read_text():
+        run.check_time()
+        time.sleep(0.1)
+    os.kill(run.pid("robot", 1), signal.SIGKILL)
+    killed_at = time.time()
+    code, summary, out = run.finish()
+    rejoin.wait(30)
+    rejoin_out = log.read_text()
+    assert code == 0, out[-3000:]
+    assert summary["success"], out[-3000:]
+    r1 = summary["robots"][1]
+    assert r1["status"] == "rejoined", (r1, rejoin_out[-2000:])
+    assert r1["lost_tick"] is not None and r1["rejoined_tick"] >= r1["lost_tick"]
+    world = json.loads((run.dir / "world.json").read_text())
+    detected = world["robots"][1]["lost_at"] - killed_at
+    assert detected < 1.0, f"robot loss noticed after {detected:.2f} s"
+    print(f"robot loss noticed {detected * 1e3:.0f} ms after SIGKILL; lost at tick {r1['lost_tick']} of {summary['steps']}")
+    report = json.loads((run.dir / "robot-1.json").read_text())
+    assert report["rejoined"] and report["decisions"] > 0
+    # its belief came back from the teammates: it ends knowing what the team knows
+    assert r1["explored"] >= 0.95 * max(r["explored"] for r in summary["robots"])
+    assert rejoin.returncode == 0, rejoin_out[-2000:]
+    no_survivors([p["pid"] for p in run.processes()["processes"]] + [rejoin.pid])
+
+
+def run_config_args(run: Run) -> list[str]:
+    args = run.proc.args
+    return ["--config", args[args.index("--config") + 1]]
+
+
+@pytest.mark.slow
+def test_broker_killed_is_restarted_and_the_run_completes(run_factory):
+    run = run_factory()
+    run.wait_tick(3)
+    old = run.pid("broker")
+    os.kill(old, signal.SIGKILL)
+    code, summary, out = run.finish()
+    assert code == 0, out[-3000:]
+    assert summary["success"], out[-3000:]
+    assert summary["broker"]["restarts"] == 1
+    outages = summary["broker"]["outages"]
+    assert len(outages) == 1 and outages[0][1] is not None and outages[0][1] >= outages[0][0], outages
+    assert summary["broker"]["first_tick"] > 0  # the new broker joined mid-run
+    # what was in flight died with it; every robot then resent its whole belief and graph
+    for k in range(ROBOTS):
+        assert json.loads((run.dir / f"robot-{k}.json").read_text())["peers_forgotten"] >= ROBOTS - 1
+    print(f"broker down at tick {outages[0][0]}, back at {outages[0][1]}; shares lost with it: "
+          f"{sum(r['shares_lost_with_broker'] for r in summary['robots'])}")
+    assert run.pid("broker") != old
+    no_survivors([p["pid"] for p in run.processes()["processes"]])
+
+
+@pytest.mark.slow
+def test_world_killed_stops_everything_with_a_clear_report(run_factory):
+    run = run_factory()
+    run.wait_tick(3)
+    os.kill(run.pid("world"), signal.SIGKILL)
+    t0 = time.monotonic()
+    code, summary, out = run.finish()
+    assert time.monotonic() - t0 < 20, "the swarm took too long to notice the world was gone"
+    assert code == 1
+    assert "world-0 exited with -9" in out
+    assert summary["reason"] == "process died"
+    robot_codes = [summary["exit_codes"][f"robot-{k}"] for k in range(ROBOTS)]
+    assert robot_codes == [3] * ROBOTS, summary["exit_codes"]
+    assert "world server is gone" in (run.dir / "robot-0.log").read_text()
+    # what was recorded up to the kill is one valid recording (the world's own file cut short included)
+    from ir2swarm.recording import verify_recording
+
+    verify_recording(run.dir / "recording.rrd")
+    no_survivors([p["pid"] for p in run.processes()["processes"]])
+
+
+def start_router(endpoint: str) -> subprocess.Popen:
+    code = ("import time\nfrom ir2swarm.runtime.session import open_router\n"
+            f"r = open_router({endpoint!r})\ntime.sleep(600)\n")
+    return subprocess.Popen([sys.executable, "-c", code], start_new_session=True)
+
+
+@pytest.mark.slow
+def test_router_restart_is_survived(run_factory):
+    from ir2swarm.runtime.session import free_loopback_endpoint
+
+    endpoint = free_loopback_endpoint()
+    router = start_router(endpoint)
+    try:
+        run = run_factory(extra=("--connect", endpoint))
+        run.wait_tick(3)
+        router.kill()
+        router.wait(5)
+        time.sleep(1.0)
+        router = start_router(endpoint)  # same port: the clients reconnect by themselves
+        code, summary, out = run.finish()
+    finally:
+        router.kill()
+        router.wait(5)
+    assert code == 0, out[-3000:]
+    assert summary["success"], out[-3000:]
+    assert [r["status"] for r in summary["robots"]] == ["done"] * ROBOTS  # nobody was taken for lost
+    world = json.loads((run.dir / "world.json").read_text())
+    assert world["router_outages"] >= 1
