@@ -18,6 +18,10 @@ def _bench(args: argparse.Namespace) -> int:
         from ir2swarm.bench.policy import run_policy_bench
 
         results = run_policy_bench(args.json, seed=args.seed, use_ray=args.ray)
+    elif args.suite == "impaired":
+        from ir2swarm.bench.impaired import run_impaired_bench
+
+        results = run_impaired_bench(args.json, runs=args.runs, seed=args.seed)
     elif args.suite == "runtime":
         from ir2swarm.bench.runtime import run_runtime_bench
 
@@ -74,13 +78,15 @@ def build_parser() -> argparse.ArgumentParser:
     maps_cli.register(sub)
 
     bench = sub.add_parser("bench", help="time the hot paths against naive references in the same run")
-    bench.add_argument("suite", choices=["core", "plan", "policy", "runtime"], help="which figures to measure")
+    bench.add_argument("suite", choices=["core", "plan", "policy", "runtime", "impaired"], help="which figures to measure")
     bench.add_argument("--json", metavar="FILE", type=output_file,
                        help="also write the figures as JSON; checked before the run (default: print only)")
     bench.add_argument("--seed", type=non_negative_int, default=0, help="seed of the generated maps and inputs")
     bench.add_argument("--ray", action="store_true", help="policy: also time rollouts on 1 and 2 Ray workers")
     bench.add_argument("--robots", type=positive_int, nargs="+", metavar="N", help="runtime: team sizes (default: 4 8 16)")
     bench.add_argument("--steps", type=positive_int, default=40, help="runtime: lockstep ticks per launch")
+    bench.add_argument("--runs", type=positive_int, default=10,
+                       help="impaired: seeds, each launched with clean and with impaired links (30%% loss, 2 ticks)")
     bench.add_argument("--planner", default="pursuit",
                        help="runtime: planner of the timed launches (memory with the policy: one more ir2 launch)")
     bench.set_defaults(func=_bench)
