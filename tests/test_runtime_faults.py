@@ -237,3 +237,23 @@ def test_router_restart_is_survived(run_factory):
     assert [r["status"] for r in summary["robots"]] == ["done"] * ROBOTS  # nobody was taken for lost
     world = json.loads((run.dir / "world.json").read_text())
     assert world["router_outages"] >= 1
+
+
+@pytest.mark.slow
+def test_impaired_links_recover_by_resync(tmp_path, setup):
+    """30 % loss and 2 ticks of latency on every hop: the run still completes, the gaps in belief
+    deltas are noticed and closed by resync (counted in summary.json's bytes)."""
+    map_path, base = setup
+    cfg = tmp_path / "impaired.yaml"
+    cfg.write_text(base.read_text().replace("comms:\n", "comms:\n  loss: 0.3\n  latency_ticks: 2\n"))
+    run = Run(tmp_path, map_path, cfg)
+    try:
+        code, summary, out = run.finish()
+    finally:
+        run.close()
+    assert code == 0, out[-3000:]
+    assert summary["success"], out[-3000:]
+    assert summary["messages"]["dropped"] > 0  # the loss did act
+    assert sum(r["resyncs"] for r in summary["robots"]) > 0 and summary["bytes"]["resync"] > 0
+    print(f"impaired: {summary['steps']} steps, dropped {summary['messages']['dropped']}, "
+          f"resync {summary['bytes']['resync']} B vs deltas {summary['bytes']['map_delta'] + summary['bytes']['graph_delta']} B")

@@ -108,6 +108,7 @@ class Launch:
         self.children: dict[tuple[str, int], mp.Process] = {}
         self._gone: dict[tuple[str, int], float] = {}
         self.lost: dict[tuple[str, int], int] = {}  # robots that died mid-run -> exit code
+        self.world_stopped = False  # the world sent its stop: clean exits of the others are expected
         self.broker_restarts = 0
         self.credentials: dict = {}  # process name -> security.Credentials, with --secure
 
@@ -159,7 +160,7 @@ class Launch:
         code, reason = 1, "failed"
         t_start = time.monotonic()
         try:
-            inbox = Inbox(session, [self.keys.progress])
+            inbox = Inbox(session, [self.keys.progress, self.keys.control])
             self.start_children(endpoint)
             ok = self.wait_up(session, rt.startup_timeout)
             if ok:
@@ -241,6 +242,8 @@ class Launch:
         for (role, ident), p in sorted(self.children.items(), key=lambda kv: (order[kv[0][0]], kv[0][1])):
             if p.exitcode is None or (role, ident) in self.lost:
                 continue
+            if self.world_stopped and role != "world" and p.exitcode in (0, 3):
+                continue  # told to stop (0), or saw the world go before its stop arrived (3)
             if p.exitcode == 0 and role != "world" and now - self._gone.setdefault((role, ident), now) <= self.cfg.runtime.grace:
                 continue
             if running and world.exitcode is None and role == "robot":
@@ -298,6 +301,8 @@ class Launch:
         try:
             while True:
                 for _key, msg in inbox.poll(0.1):
+                    if msg.kind == "stop" and msg.sender == "world/0":
+                        self.world_stopped = True  # the others now exit on their own: not a fault
                     if msg.kind == "progress" and bar is not None:
                         bar.update(max(0, msg.tick - last))
                         last = max(last, msg.tick)
