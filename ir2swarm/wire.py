@@ -9,7 +9,7 @@ Key space (``<run>`` is the run id; data and liveliness live under separate pref
 * ``ir2/<run>/robot/<k>/decision`` robot k -> world: next waypoint, cells known
 * ``ir2/<run>/radio/tx/<k>``      robot k -> broker only (what it shares, addressed to a teammate)
 * ``ir2/<run>/radio/rx/<k>``      broker -> robot k only (what the radio let through)
-* ``ir2/<run>/robot/<k>/resync``  queryable of robot k: its whole belief since a version
+* ``ir2/<run>/robot/<k>/resync/<j>``  robot j asks robot k's queryable for its belief since a version
 * ``ir2/<run>/team/<k>/<j>``      robot j -> robot k directly (hardware robots: no broker, the real radio)
 * ``ir2lv/<run>/<role>/<id>``     liveliness token of each process (role: world, broker, robot)
 
@@ -130,8 +130,11 @@ class Keys:
     def rx(self, k: int) -> str:
         return f"{self.base}/radio/rx/{int(k)}"
 
-    def resync(self, k: int) -> str:
-        return f"{self.base}/robot/{int(k)}/resync"
+    def resync(self, k: int, asker: int | str = "*") -> str:
+        """Robot k's resync queryable, asked by robot `asker`. The asker is in the key, not in a
+        parameter, so a router ACL can let robot j ask only as itself (`robot/*/resync/<j>`);
+        robot k declares its queryable on `robot/<k>/resync/*`."""
+        return f"{self.base}/robot/{int(k)}/resync/{asker if asker == '*' else int(asker)}"
 
     def team(self, dst: int | str, src: int | str) -> str:
         """Hardware robots, no broker: `src` -> `dst` directly through the router (the real radio
@@ -146,6 +149,15 @@ class Keys:
     @property
     def tokens(self) -> str:
         return f"{LIVELINESS_PREFIX}/{self.run}/**"
+
+
+def resync_asker(key: str) -> int:
+    """The asking robot's id from a resync query's key (`.../robot/<k>/resync/<j>`); ValueError if
+    the key has no robot id there."""
+    parts = str(key).rsplit("/", 2)
+    if len(parts) != 3 or parts[1] != "resync" or not parts[2].isdigit():
+        raise ValueError(f"not a resync key: {key!r}")
+    return int(parts[2])
 
 
 def parse_token(key: str) -> tuple[str, str] | None:

@@ -380,8 +380,8 @@ class Agent:
     def answer_resync(self, query) -> None:
         """Serve a teammate's resync, but only over the radio we have now: to a connected teammate."""
         try:
-            params = query.parameters
-            requester, since = int(params.get("from", "-1")), int(params.get("since", "0"))
+            requester = wire.resync_asker(str(query.key_expr))
+            since = int(query.parameters.get("since", "0"))
             if self.belief is None or requester not in getattr(self, "connected", []):
                 query.reply_err(b"not connected")
                 return

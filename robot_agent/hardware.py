@@ -453,8 +453,8 @@ class HardwareRobot:
     def answer_resync(self, query, now: float) -> None:
         """A teammate's resync, answered only while we hear it (the radio is up both ways)."""
         try:
-            params = query.parameters
-            requester, since = int(params.get("from", "-1")), int(params.get("since", "0"))
+            requester = wire.resync_asker(str(query.key_expr))
+            since = int(query.parameters.get("since", "0"))
             if requester not in self.connected(now):
                 query.reply_err(b"not connected")
                 return

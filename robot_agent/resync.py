@@ -24,7 +24,7 @@ class ResyncClient:
         import zenoh
 
         since = self.sharing.resync_from(j)
-        handler = self.session().get(f"{self.keys.resync(j)}?since={since};from={self.robot_id}",
+        handler = self.session().get(f"{self.keys.resync(j, self.robot_id)}?since={since}",
                                    zenoh.handlers.FifoChannel(4), timeout=self.timeout_s)
         self.pending.append((j, handler))
         self.stats["resync_requests"] += 1

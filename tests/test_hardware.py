@@ -373,7 +373,7 @@ def test_teammates_find_each_other_by_beacons_and_a_lost_delta_is_resynced(tmp_p
     (reply,) = query.replies
     b.sharing.apply_resync(0, wire.belief_delta(reply.body))
     assert np.array_equal(b.belief.grid, np.maximum(a.belief.grid, b.belief.grid))  # nothing of a's is missing
-    stranger = _Query(f"{a.keys.resync(0)}?since=0;from=1")
+    stranger = _Query(f"{a.keys.resync(0, 1)}?since=0")
     a.answer_resync(stranger, 0.4 + 10.0)  # long after b was last heard: not connected, refused
     assert stranger.errors and not stranger.replies
     assert a.stats["rejected_share"] == b.stats["rejected_share"] == 0

@@ -259,7 +259,7 @@ def test_fuzzing_a_live_run_changes_nothing(small_map, tmp_path):  # noqa: F811
         sent += len(batch)
         for k in range(ROBOTS):  # resync queries with nonsense parameters, too
             for params in ("since=abc;from=x", "since=-5;from=99", ""):
-                router.get(f"{keys.resync(k)}?{params}", timeout=0.5)
+                router.get(f"{keys.resync(k, (k + 1) % ROBOTS)}?{params}", timeout=0.5)
         fuzz_s = time.monotonic() - t0
         procs = info["processes"]
         dead = [p for p in procs if not psutil.pid_exists(p["pid"]) or psutil.Process(p["pid"]).status() == "zombie"]

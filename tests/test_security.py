@@ -252,19 +252,22 @@ def test_resync_only_from_the_robot_itself(sessions):
     forged = s["robot-1"].declare_queryable(keys.resync(0), fifo())
     honest = s["robot-1"].declare_queryable(keys.resync(1), fifo())
     settle()
-    assert list(s["robot-2"].get(f"{keys.resync(0)}?since=0;from=2", fifo(), timeout=1.0)) == []
+    assert list(s["robot-2"].get(f"{keys.resync(0, 2)}?since=0", fifo(), timeout=1.0)) == []
     assert forged.try_recv() is None
-    replies = s["robot-2"].get(f"{keys.resync(1)}?since=0;from=2", fifo(), timeout=WAIT_S)
+    # robot 2 cannot ask in robot 0's name (the asker is the key's last part)
+    assert list(s["robot-2"].get(f"{keys.resync(1, 0)}?since=0", fifo(), timeout=1.0)) == []
+    assert honest.try_recv() is None
+    replies = s["robot-2"].get(f"{keys.resync(1, 2)}?since=0", fifo(), timeout=WAIT_S)
     deadline = time.monotonic() + WAIT_S
     while (query := honest.try_recv()) is None:
         assert time.monotonic() < deadline, "robot 1 never got robot 2's query"
         time.sleep(0.01)
-    assert query.parameters.get("from") == "2"
+    assert wire.resync_asker(str(query.key_expr)) == 2
     query.reply_err(b"not connected")  # what a robot answers a teammate it has no radio link to
     query.drop()
     got = [r.err.payload.to_bytes() for r in replies]
     assert got == [b"not connected"]
-    assert list(s["world"].get(keys.resync(1), fifo(), timeout=1.0)) == []  # the world may not ask
+    assert list(s["world"].get(keys.resync(1, 0), fifo(), timeout=1.0)) == []  # the world may not ask
     assert honest.try_recv() is None
 
 

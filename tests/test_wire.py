@@ -266,7 +266,8 @@ def test_record_from_wire_and_its_bounds(rec, x, y):
             "teammates": {}, "graph": None}
     msg = wire.decode(wire.encode("robot/1", 1, 1, "share", body))
     inside = 0 <= x < SHAPE[1] and 0 <= y < SHAPE[0] and all(
-        0 <= p[0] <= SHAPE[1] and 0 <= p[1] <= SHAPE[0] for p in [rec["intent"]["goal"]])
+        0 <= p[0] <= SHAPE[1] and 0 <= p[1] <= SHAPE[0] for p in [rec["intent"]["goal"]]) and (
+        rec["explored_cells"] <= SHAPE[0] * SHAPE[1])  # no more cells known than the map has
     try:
         validate.check(CTX, "ir2/run-1/radio/rx/2", msg)
         assert inside

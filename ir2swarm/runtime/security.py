@@ -240,8 +240,9 @@ def identity_keys(run: str, name: str, drivers: DriverKeys = DriverKeys()) -> di
         return {"send": [pose, grid], "receive": [goal], "serve": [], "ask": [], "token": token}
     return {"send": [keys.decision(k), keys.tx(k), keys.team("*", k), goal],
             "receive": [keys.obs(k), keys.rx(k), keys.control, keys.team(k, "*"), pose, grid],
-            # a robot answers only for itself; it may ask any teammate, who answers only while connected
-            "serve": [keys.resync(k)], "ask": [f"{b}/robot/*/resync"], "token": token}
+            # a robot answers only for itself; it may ask any teammate, but only as itself (the asker
+            # is the key's last part), and the teammate answers only while the two are connected
+            "serve": [keys.resync(k)], "ask": [f"{b}/robot/*/resync/{k}"], "token": token}
 
 
 def acl_rules(run: str, names: list[str], drivers: DriverKeys = DriverKeys()) -> dict:
