@@ -48,7 +48,16 @@ def _view(args: argparse.Namespace) -> int:
 
     path = Path(args.run_dir)
     if path.is_dir():
+        parts = sorted(p for p in path.glob("*.rrd") if p.name != "recording.rrd")
         path = path / "recording.rrd"
+        if not path.is_file() and parts:  # an interrupted launch leaves them unmerged
+            from ir2swarm.recording import merge_recordings
+
+            try:
+                merge_recordings(parts, path)
+            except (RuntimeError, OSError) as exc:
+                print(f"error: could not merge the recordings in {path.parent}: {exc}", file=sys.stderr)
+                return 2
     if not path.is_file():
         print(f"error: no recording at {path}", file=sys.stderr)
         return 2

@@ -257,3 +257,25 @@ def test_impaired_links_recover_by_resync(tmp_path, setup):
     assert sum(r["resyncs"] for r in summary["robots"]) > 0 and summary["bytes"]["resync"] > 0
     print(f"impaired: {summary['steps']} steps, dropped {summary['messages']['dropped']}, "
           f"resync {summary['bytes']['resync']} B vs deltas {summary['bytes']['map_delta'] + summary['bytes']['graph_delta']} B")
+
+
+@pytest.mark.slow
+def test_ctrl_c_stops_launch_at_once_and_view_merges_the_recordings(run_factory):
+    run = run_factory()
+    run.wait_tick(2)
+    os.killpg(run.proc.pid, signal.SIGINT)  # what a terminal's Ctrl-C does: the whole group
+    t0 = time.monotonic()
+    code, summary, out = run.finish()
+    took = time.monotonic() - t0
+    assert code == 130, out[-2000:]
+    assert took < 4.0, f"launch took {took:.1f} s to stop"  # ~1.2 s here; slack for a loaded CI box
+    assert summary["interrupted"] is True and summary["reason"] == "interrupted"
+    no_survivors([p["pid"] for p in run.processes()["processes"]])
+    assert not (run.dir / "recording.rrd").exists()  # merging is left to the viewer command
+    env = {k: v for k, v in os.environ.items() if k not in ("DISPLAY", "WAYLAND_DISPLAY")}
+    view = subprocess.run([sys.executable, "-m", "ir2swarm.cli", "view", str(run.dir)], capture_output=True,
+                          text=True, timeout=60, env=env)
+    assert view.returncode == 0, view.stderr
+    from ir2swarm.recording import verify_recording
+
+    verify_recording(run.dir / "recording.rrd")

@@ -20,7 +20,7 @@ from ir2swarm import wire
 from ir2swarm.comms import components
 from ir2swarm.maps import KINDS, generate, load_map
 from ir2swarm.runtime import process, validate
-from ir2swarm.runtime.presence import Presence, router_connected
+from ir2swarm.runtime.presence import Presence
 from ir2swarm.runtime.session import Inbox, client_session, publisher, wait_for_tokens
 from ir2swarm.runtime.seeds import episode_seed_for_run
 from ir2swarm.sim import Simulator
@@ -198,13 +198,13 @@ class World:
     def wait_router(self) -> bool:
         """Hold the clock while cut off from the router (nobody hears a tick); False after
         `runtime.router_timeout` without it."""
-        if router_connected(self.session):
+        if self.presence.check_link():
             return True
         self.log(f"tick {self.tick}: no Zenoh router; holding the clock")
         deadline = time.monotonic() + self.cfg.runtime.router_timeout
         while time.monotonic() < deadline and not process.stop_requested():
             time.sleep(0.1)
-            if router_connected(self.session):
+            if self.presence.check_link():
                 self.log(f"tick {self.tick}: the router is back")
                 return True
         return False
@@ -231,7 +231,7 @@ class World:
             if rt.lockstep and self.alive <= answered:
                 break
             now = time.monotonic()
-            if rt.lockstep and now >= period_end and not router_connected(self.session):
+            if rt.lockstep and now >= period_end and not self.presence.check_link():
                 # cut off from the router: the robots cannot answer; hold the tick (bounded)
                 if not self.wait_router():
                     break

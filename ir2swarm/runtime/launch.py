@@ -190,7 +190,10 @@ class Launch:
         summary = build_summary(self.run_dir, self.run_id, self.children_info(), reason, wall,
                                 broker_restarts=self.broker_restarts)
         (self.run_dir / "summary.json").write_text(json.dumps(summary, indent=1))
-        self.merge_recordings()
+        if reason == "interrupted":  # stop now; `ir2swarm view RUN_DIR` merges the per-process files
+            print(f"recordings left per process in {self.run_dir} (ir2swarm view merges them)", file=sys.stderr)
+        else:
+            self.merge_recordings()
         failed = [f"{r}-{i}: exit {p.exitcode}" for (r, i), p in self.children.items()
                   if p.exitcode not in (0, None) and reason != "interrupted" and (r, i) not in self.lost]
         lost = [f"robot-{i}" for (_r, i) in self.lost]

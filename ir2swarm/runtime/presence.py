@@ -37,14 +37,21 @@ class Presence:
         self.outage_since: float | None = None if self._linked_since is not None else time.monotonic()
         self.outages = 0  # router outages seen
 
-    def poll(self) -> tuple[list[Member], list[Member]]:
+    def check_link(self) -> bool:
+        """Note whether we are linked to the router now (an outage starting or ending); True if linked."""
         now = time.monotonic()
         if router_connected(self._session):
             if self._linked_since is None:
                 self._linked_since, self.outage_since = now, None
-        elif self._linked_since is not None:
+            return True
+        if self._linked_since is not None:
             self._linked_since, self.outage_since = None, now
             self.outages += 1
+        return False
+
+    def poll(self) -> tuple[list[Member], list[Member]]:
+        now = time.monotonic()
+        self.check_link()
         came: list[Member] = []
         while (sample := self._sub.try_recv()) is not None:
             member = wire.parse_token(str(sample.key_expr))
