@@ -516,15 +516,17 @@ class HardwareRobot:
 # -- command line ------------------------------------------------------------------------------------
 
 def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="python -m robot_agent --hardware", description=__doc__.splitlines()[0])
+    from ir2swarm.cliargs import ArgumentParser, existing_file, non_negative_int, output_dir
+
+    p = ArgumentParser(prog="python -m robot_agent --hardware", description=__doc__.splitlines()[0])
     p.add_argument("--hardware", action="store_true", required=True, help="run one real robot (this mode)")
     p.add_argument("--connect", metavar="ENDPOINT", required=True, help="the Zenoh router, e.g. tcp/10.0.0.1:7447")
-    p.add_argument("--config", metavar="YAML", required=True, help="robot config (see configs/robot.yaml)")
-    p.add_argument("--id", type=int, help="robot id (overrides robot.id)")
+    p.add_argument("--config", metavar="YAML", required=True, type=existing_file, help="robot config (see configs/robot.yaml)")
+    p.add_argument("--id", type=non_negative_int, help="robot id (overrides robot.id)")
     p.add_argument("--run", metavar="ID", help="team key space (overrides robot.run)")
     p.add_argument("--planner", help=f"overrides planner.name: one of {', '.join(sorted(REGISTRY))}")
-    p.add_argument("--seed", type=int, default=0, help="planner random seed")
-    p.add_argument("--out", metavar="DIR", help="write robot-<id>.json (every second and at exit)")
+    p.add_argument("--seed", type=non_negative_int, default=0, help="planner random seed")
+    p.add_argument("--out", metavar="DIR", type=output_dir, help="write robot-<id>.json (every second and at exit)")
     p.add_argument("--secure", metavar="DIR|YAML", help="TLS + login with this robot's credentials (docs/security.md)")
     return p
 
