@@ -195,7 +195,9 @@ def test_world_killed_stops_everything_with_a_clear_report(run_factory):
     os.kill(run.pid("world"), signal.SIGKILL)
     t0 = time.monotonic()
     code, summary, out = run.finish()
-    assert time.monotonic() - t0 < 20, "the swarm took too long to notice the world was gone"
+    took = time.monotonic() - t0
+    assert took < 20, "the swarm took too long to notice the world was gone"
+    print(f"world killed: every process gone and launch exited {took:.1f} s later")
     assert code == 1
     assert "world-0 exited with -9" in out
     assert summary["reason"] == "process died"
