@@ -21,7 +21,7 @@ bc:
   batch: 64
   updates_per_episode: 16
 sac:
-  episodes: 40
+  episodes: 100   # 40 planned; raised to 100 when resumed in session 7 (SAC had had 15 episodes)
   init_log_alpha: -6.0    # authors' stage-2 figure
   critic_warmup: 200      # gradient steps on the critics alone before the policy moves
   bc_weight: 0.5
