@@ -75,14 +75,17 @@ class Broker:
                                    context=validate.Context(keys), caps=wire.message_caps(self.cfg.runtime.max_message_bytes))
         token = session.liveliness().declare_token(keys.token(ROLE, 0))
         presence = Presence(session, keys.token("world", 0), self.cfg.runtime.liveliness_grace)
+        world_gone_at = None
         process.log_up(ROLE)
         try:
             while not process.stop_requested() and self.stop_reason is None:
                 for key, msg in inbox.poll(0.05):
                     self.handle(key, msg)
                 self.flush()
-                _came, went = presence.poll()  # (a world that ends cleanly sends `stop` first)
-                if went and self.stop_reason is None:
+                came, went = presence.poll()
+                world_gone_at = None if came else (time.monotonic() if went else world_gone_at)
+                # a world that ends cleanly sends `stop` just before its token goes: give it a moment
+                if world_gone_at is not None and time.monotonic() - world_gone_at > 0.5 and self.stop_reason is None:
                     self.stop_reason = "world gone"
                 elif presence.cut_off_for() > self.cfg.runtime.router_timeout:
                     self.stop_reason = "router gone"

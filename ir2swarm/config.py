@@ -77,7 +77,7 @@ class RuntimeConfig:
     lease: float = 10.0
     broker_restarts: int = 3  # launch brings a dead comms broker back this many times
     router_timeout: float = 30.0  # a process cut off from the router waits this long for it to come back
-    liveliness_grace: float = 0.3  # a token must stay gone this long (router linked) to count as a loss
+    liveliness_grace: float = 0.3  # around our own router outage, a token must stay gone this long to count as lost
     min_tick: float = 0.0  # lockstep: a tick lasts at least this long (watching live; results unchanged)
 
     def __post_init__(self) -> None:

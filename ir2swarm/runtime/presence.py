@@ -2,10 +2,10 @@
 
 A token's DELETE means its process is gone only while we are linked to the router: when our own
 link drops (a router restart), every remote token reads as gone at once, and comes back when the
-link does. So a departure counts once the token has stayed away for `grace` seconds of router
-connectivity; a token back within that time was a flap, not a loss. A restarted process (a robot
-rejoining) waits out its predecessor's token and then `grace` more before declaring its own, so
-it is always seen leaving and coming back.
+link does. So a DELETE that arrives while our link has held since the last poll counts at once
+(then a PUT of the same token is a new process, e.g. a broker restarted by launch), and one that
+arrives around an outage of ours counts only once the token has stayed away for `grace` seconds
+of router connectivity (back within that time: it was our outage, not a loss).
 """
 
 from __future__ import annotations
@@ -51,8 +51,10 @@ class Presence:
 
     def poll(self) -> tuple[list[Member], list[Member]]:
         now = time.monotonic()
-        self.check_link()
+        was_linked, outages = self._linked_since is not None, self.outages
+        steady = self.check_link() and was_linked and self.outages == outages  # no outage of ours since
         came: list[Member] = []
+        went: list[Member] = []
         while (sample := self._sub.try_recv()) is not None:
             member = wire.parse_token(str(sample.key_expr))
             if member is None:
@@ -61,9 +63,11 @@ class Presence:
                 if self._leaving.pop(member, None) is None and member not in self.up:
                     came.append(member)
                 self.up.add(member)
+            elif member in self.up and steady and member not in self._leaving:
+                self.up.discard(member)
+                went.append(member)
             elif member in self.up:
                 self._leaving.setdefault(member, now)
-        went: list[Member] = []
         if self._linked_since is not None:
             for member, since in list(self._leaving.items()):
                 if now - max(since, self._linked_since) >= self.grace:
