@@ -6,8 +6,6 @@ one wrong cell or pose would change a robot's explored cells, distance or the st
 from __future__ import annotations
 
 import json
-import os
-import signal
 import subprocess
 import sys
 import time
