@@ -22,7 +22,7 @@ import numpy as np
 from ir2swarm import wire
 from ir2swarm.comms import Channel, LinkImpairments, components, routes
 from ir2swarm.runtime import process, validate
-from ir2swarm.runtime.presence import Presence
+from ir2swarm.runtime.presence import WORLD_STOP_WAIT, Presence
 from ir2swarm.runtime.session import Inbox, client_session, publisher
 
 ROLE = "broker"
@@ -75,17 +75,14 @@ class Broker:
                                    context=validate.Context(keys), caps=wire.message_caps(self.cfg.runtime.max_message_bytes))
         token = session.liveliness().declare_token(keys.token(ROLE, 0))
         presence = Presence(session, keys.token("world", 0), self.cfg.runtime.liveliness_grace)
-        world_gone_at = None
         process.log_up(ROLE)
         try:
             while not process.stop_requested() and self.stop_reason is None:
                 for key, msg in inbox.poll(0.05):
                     self.handle(key, msg)
                 self.flush()
-                came, went = presence.poll()
-                world_gone_at = None if came else (time.monotonic() if went else world_gone_at)
-                # a world that ends cleanly sends `stop` just before its token goes: give it a moment
-                if world_gone_at is not None and time.monotonic() - world_gone_at > 0.5 and self.stop_reason is None:
+                presence.poll()
+                if presence.gone_for("world") > WORLD_STOP_WAIT and self.stop_reason is None:  # no `stop` came
                     self.stop_reason = "world gone"
                 elif presence.cut_off_for() > self.cfg.runtime.router_timeout:
                     self.stop_reason = "router gone"

@@ -26,14 +26,13 @@ from ir2swarm.planners.base import RobotView
 from ir2swarm.runtime import process, validate
 from ir2swarm.runtime.defaults import DEFAULT_PLANNER
 from ir2swarm.runtime.seeds import episode_seed_for_run
-from ir2swarm.runtime.presence import Presence
+from ir2swarm.runtime.presence import WORLD_STOP_WAIT, Presence
 from ir2swarm.runtime.session import Inbox, client_session, publisher
 from ir2swarm.sim import TeammateRecord, hop_records
 from robot_agent.resync import ResyncClient
 from robot_agent.sharing import BeliefSharing, whole_belief_size
 
 ROLE = "robot"
-WORLD_STOP_WAIT = 0.5  # s: a world that ends cleanly sends `stop` just before its token goes
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -103,7 +102,6 @@ class Agent:
         self.obs_clock = (0.0, 0.0)  # (perf_counter, thread_time) when this tick's observation arrived
         self.stop_reason = None
         self.last_decision: bytes | None = None
-        self.world_gone_at: float | None = None  # when the world's token went (stop after WORLD_STOP_WAIT)
         self.rejoin = bool(getattr(args, "rejoin", False))
         self.restored_from: set[int] = set()  # --rejoin: teammates asked for their whole belief
         self.broker_up = True  # lockstep waits for the broker's `delivered` only while it is up
@@ -173,11 +171,8 @@ class Agent:
         teammate back after it was gone: a new process, holding nothing of ours. Losses count only
         while we are linked to the router (`ir2swarm.runtime.presence`)."""
         came, went = self.presence.poll()
-        now = time.monotonic()
         for role, ident in went:
-            if role == "world":
-                self.world_gone_at = now  # a clean end's `stop` may still be on its way: see below
-            elif role == "broker" and self.broker_up:
+            if role == "broker" and self.broker_up:
                 self.broker_up = False
                 self.log(f"tick {self.obs_tick}: the comms broker is gone; deciding without radio")
                 self.forget_peers(range(getattr(self, "n", 0)), incoming=False)
@@ -188,8 +183,6 @@ class Agent:
             elif role == "robot" and ident.isdigit() and int(ident) != self.id:
                 self.gone_peers.add(int(ident))
         for role, ident in came:
-            if role == "world":
-                self.world_gone_at = None
             if role == "broker" and not self.broker_up:
                 self.broker_up = True
                 self.radio_from_tick = self.obs_tick + 1
@@ -199,7 +192,7 @@ class Agent:
                 self.gone_peers.discard(k)
                 self.log(f"robot {k} is back; its next share from us is our whole belief and graph")
                 self.forget_peers([k], incoming=True)
-        if self.world_gone_at is not None and now - self.world_gone_at > WORLD_STOP_WAIT:
+        if self.presence.gone_for("world") > WORLD_STOP_WAIT:  # no clean end's `stop` came after it
             self.stop_reason = "world gone"
         if self.presence.cut_off_for() > self.cfg.runtime.router_timeout:
             self.stop_reason = "router gone"

@@ -17,6 +17,7 @@ import zenoh
 from ir2swarm import wire
 
 Member = tuple[str, str]  # (role, id) as in the token key
+WORLD_STOP_WAIT = 0.5  # s: a world that ends cleanly sends `stop` just before its token goes
 
 
 def router_connected(session: zenoh.Session) -> bool:
@@ -33,6 +34,7 @@ class Presence:
         self.grace = grace
         self.up: set[Member] = set()
         self._leaving: dict[Member, float] = {}  # member -> when its token went
+        self._gone_at: dict[Member, float] = {}  # member -> when it was reported gone (until it is back)
         self._linked_since: float | None = time.monotonic() if router_connected(session) else None
         self.outage_since: float | None = None if self._linked_since is not None else time.monotonic()
         self.outages = 0  # router outages seen
@@ -63,6 +65,7 @@ class Presence:
                 if self._leaving.pop(member, None) is None and member not in self.up:
                     came.append(member)
                 self.up.add(member)
+                self._gone_at.pop(member, None)
             elif member in self.up and steady and member not in self._leaving:
                 self.up.discard(member)
                 went.append(member)
@@ -74,10 +77,14 @@ class Presence:
                     del self._leaving[member]
                     self.up.discard(member)
                     went.append(member)
+        for member in went:
+            self._gone_at[member] = now
         return came, went
 
-    def is_up(self, role: str, ident: int | str = 0) -> bool:
-        return (role, str(ident)) in self.up
+    def gone_for(self, role: str, ident: int | str = 0) -> float:
+        """Seconds since this member was reported gone (0 while up or never seen)."""
+        since = self._gone_at.get((role, str(ident)))
+        return 0.0 if since is None else time.monotonic() - since
 
     def cut_off_for(self) -> float:
         """Seconds since the router link dropped (0 while linked)."""
