@@ -4,9 +4,10 @@
 # ir2swarm/train/config.py and only what is changed here differs.
 stage: 1
 network: small            # dim 64, 3 layers, 4 heads: ~4x cheaper per update than the authors' preset
-out: models/train/stage1
+out: models/train/stage1g  # session 8: 11 inputs (goal features); session 7's 8-input run is models/train/stage1
 seed: 1
-workers: 1                # one Ray rollout actor; the learner runs in the driver (2 cores)
+workers: 0                # session 8: rollouts in the driver, one process per run, so two runs (teachers
+                          # pursuit and nearest) share the 2 cores; `--workers 1` for a Ray actor
 checkpoint_minutes: 3
 maps:
   kinds: [simple, corridor]
@@ -14,12 +15,12 @@ maps:
   max_steps: 196
 bc:
   teacher: pursuit        # the strongest baseline on every preset
-  episodes: 40
+  episodes: 60
   beta_start: 1.0
   beta_end: 0.2
   lr: 0.0003
   batch: 64
-  updates_per_episode: 16
+  updates_per_episode: 20
 sac:
   episodes: 0             # stage 1 on CPU: imitation only; SAC fine-tunes in stage 2
   init_log_alpha: -2.0

@@ -14,6 +14,15 @@ Each node of the combined graph carries six features, in the order of FEATURES:
                 deficit dM = own_explored - teammate_explored is at least dM_min,
                 s_j = d_j (dM' - s_min) / d_k + s_min  (dM' = dM * surplus_scale; d_j the distance
                 along the path, d_k its length), the maximum over overlapping paths, 0 elsewhere.
+Three coordination features beyond the paper's five (session 8; the paper's robots share poses
+only, ours also share the goal they head for, as every baseline here does):
+  goal_lower    1 on nodes within claim_radius of a goal shared by a teammate with a lower id
+                (heard at most claim_max_age steps ago), else 0
+  goal_higher   the same for teammates with a higher id (lower ids choose first in the baselines'
+                allocation, so the two are kept apart)
+  own_goal      1 on the node at the goal this robot shared at its previous decision, else 0
+A student imitating a baseline cannot follow its claims and its hysteresis without them: the
+teacher's choice depends on them, and robots in contact otherwise see the same graph and herd.
 Sources of the defaults: authors = marmotlab/IR2-Multi-Robot-RL-Exploration parameter.py.
 
 Which teammates to pass: the planner's view (`GraphPlanner.believed`), where a believed pose the
@@ -30,7 +39,7 @@ import numpy as np
 from ir2swarm.graph.combined import CombinedGraph, walk
 from ir2swarm.graph.los import segments_clear
 
-FEATURES = ("x", "y", "utility", "guidepost", "position", "map_surplus")
+FEATURES = ("x", "y", "utility", "guidepost", "position", "map_surplus", "goal_lower", "goal_higher", "own_goal")
 
 
 @dataclass(frozen=True)
@@ -47,6 +56,10 @@ class ObservationParams:
     """dM_min in cells; None = 1 % of the map area H*W. Authors: MIN_MAP_DELTA_MAP_RATIO=0.01 times the map area."""
     surplus_scale: float | None = None
     """dM' = dM * surplus_scale; None = 8 / (H*W). Authors: MAP_DELTA_NORM_FACTOR / map area."""
+    claim_radius: float = 60.0
+    """Cells around a teammate's shared goal marked goal_lower / goal_higher (nearest's claim_radius)."""
+    claim_max_age: int = 40
+    """Steps after which a teammate's shared goal is ignored (nearest's claim_max_age)."""
 
 
 @dataclass
@@ -62,13 +75,16 @@ class Observation:
 
 def build_observation(graph: Any, robot_xy, teammates: Mapping[int, Any], own_explored_cells: int,
                       visited: Iterable[int] | np.ndarray | Mapping[int, int], params: ObservationParams | None = None,
-                      map_surplus: bool = True) -> Observation:
+                      map_surplus: bool = True, robot_id: int | None = None, step: int | None = None,
+                      own_goal=None) -> Observation:
     """Observation of one robot from its graph (a HierarchicalGraph or a CombinedGraph).
 
     teammates: id -> object with `.position` ((x, y) or None when unknown) and `.explored_cells`
     (int or None). visited: node ids (y * W + x) this robot has visited (each counts once), or a
     mapping node id -> visit count (`GraphPlanner.visits`). map_surplus=False is the ablation:
-    that feature is all zeros.
+    that feature is all zeros. The goal features read `.intent["goal"]` and `.step` of each
+    teammate record; they need robot_id and step (the decision's), and own_goal ((x, y) or None) is
+    the goal this robot shared at its previous decision.
     """
     p = params or ObservationParams()
     g: CombinedGraph = graph.combined if hasattr(graph, "combined") else graph
@@ -88,6 +104,12 @@ def build_observation(graph: Any, robot_xy, teammates: Mapping[int, Any], own_ex
     feats[current, 4] = -1.0
     if map_surplus:
         feats[:, 5] = surplus_utility(g, current, known, own_explored_cells, p, area)
+    if robot_id is not None and step is not None:
+        lower, higher = teammate_goals(teammates, robot_id, step, p.claim_max_age)
+        feats[:, 6] = near_any(g.xy, lower, p.claim_radius)
+        feats[:, 7] = near_any(g.xy, higher, p.claim_radius)
+    if own_goal is not None:
+        feats[node_at(g, own_goal), 8] = 1.0
 
     adjacency = np.zeros((n, n), dtype=bool)
     rows = np.repeat(np.arange(n), np.diff(g.adjacency.indptr))
@@ -116,6 +138,27 @@ def guidepost(ids: np.ndarray, visited, cap: float) -> np.ndarray:
     hit = keys[i] == ids
     out[hit] = np.minimum(np.log2(1.0 + np.maximum(counts[i[hit]], 0.0)), cap)
     return out
+
+
+def teammate_goals(teammates: Mapping[int, Any], robot_id: int, step: int, max_age: int) -> tuple[np.ndarray, np.ndarray]:
+    """Goals ([M, 2] float) shared by lower-id and by higher-id teammates, heard <= max_age ago."""
+    lower, higher = [], []
+    for k, t in teammates.items():
+        intent = getattr(t, "intent", None) or {}
+        goal = intent.get("goal") if isinstance(intent, Mapping) else None
+        if goal is None or step - int(getattr(t, "step", step)) > max_age:
+            continue
+        (lower if k < robot_id else higher).append(goal[:2])
+    as_array = lambda a: np.asarray(a, dtype=float).reshape(-1, 2)  # noqa: E731
+    return as_array(lower), as_array(higher)
+
+
+def near_any(xy: np.ndarray, points: np.ndarray, radius: float) -> np.ndarray:
+    """float32 [N]: 1 where a node lies within radius of any point."""
+    if len(points) == 0:
+        return np.zeros(len(xy), dtype=np.float32)
+    d2 = ((xy[:, None, :].astype(float) - points[None]) ** 2).sum(-1).min(1)
+    return (d2 <= radius * radius).astype(np.float32)
 
 
 def node_at(g: CombinedGraph, xy) -> int:

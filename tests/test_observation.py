@@ -222,3 +222,50 @@ def test_planner_forgets_a_pose_seen_empty_until_a_newer_record():
     guide = dict(zip(map(tuple, obs.node_xy.tolist()), obs.features[:, GUIDEPOST].tolist()))
     assert guide[(10, 13)] == pytest.approx(np.log2(3)) and guide[(30, 13)] == 1
     assert obs.features[[tuple(v) for v in obs.node_xy.tolist()].index((60, 13)), POSITION] == 1
+
+
+@dataclass
+class Heard:
+    position: tuple | None
+    explored_cells: int | None
+    step: int
+    intent: dict
+
+
+GOAL_LOWER, GOAL_HIGHER, OWN_GOAL = (FEATURES.index(f) for f in ("goal_lower", "goal_higher", "own_goal"))
+
+
+def test_teammates_goals_mark_nodes_within_the_claim_radius_split_by_id():
+    g, grid, frontier = corridor()
+    mates = {0: Heard((10, 10), 0, 95, {"goal": [190, 10]}),  # lower id than robot 1: marks x >= 130
+             2: Heard((30, 10), 0, 99, {"goal": [10, 10]}),  # higher id: marks x <= 70
+             3: Heard((50, 10), 0, 50, {"goal": [110, 10]})}  # heard 50 steps ago: too old, ignored
+    g.update(grid, frontier, (10, 10), {k: t.position for k, t in mates.items()})
+    obs = build_observation(g, (10, 10), mates, 1000, (), OBS, robot_id=1, step=100)
+    x = obs.node_xy[:, 0]
+    assert obs.features[:, GOAL_LOWER].tolist() == (x >= 130).astype(float).tolist()
+    assert obs.features[:, GOAL_HIGHER].tolist() == (x <= 70).astype(float).tolist()
+    assert not obs.features[:, OWN_GOAL].any()
+    # without the robot's id and the step no goal is read (a caller that has neither)
+    bare = build_observation(g, (10, 10), mates, 1000, (), OBS)
+    assert not bare.features[:, [GOAL_LOWER, GOAL_HIGHER]].any()
+
+
+def test_own_goal_marks_the_node_at_the_previous_decision_s_goal():
+    g, grid, frontier = corridor()
+    g.update(grid, frontier, (10, 10), {})
+    obs = build_observation(g, (10, 10), {}, 1000, (), OBS, robot_id=0, step=5, own_goal=(148, 11))
+    assert obs.node_xy[obs.features[:, OWN_GOAL] == 1].tolist() == [[150, 10]]  # the nearest node
+
+
+def test_ir2_heading_is_the_utility_node_nearest_along_the_graph():
+    from ir2swarm.planners.ir2 import heading
+
+    g, grid, frontier = corridor(frontier_at=150)
+    g.update(grid, frontier, (10, 10), {})
+    c = g.combined
+    seeing = c.xy[c.utility > 0]
+    assert len(seeing) and heading(c, 0) == tuple(seeing[np.argmin(seeing[:, 0])].tolist())
+    g2, grid2, frontier2 = corridor()  # nothing left to see: no goal to share
+    g2.update(grid2, frontier2, (10, 10), {})
+    assert heading(g2.combined, 0) is None

@@ -7,6 +7,7 @@ import pytest
 import torch
 
 from ir2swarm.policy import GraphInput, ModelError, PolicyNet, TwinCritic, collate, load_model, net_config, save_model
+from ir2swarm.policy.batch import INPUT_FEATURES
 from ir2swarm.policy.network import attention_bias, masked_distribution
 
 
@@ -18,7 +19,7 @@ def random_graph(rng: np.random.Generator, n: int, k: int = 30, degree: int = 4)
     for _ in range(n * degree // 2):
         a, b = rng.integers(0, n, size=2)
         adj[a, b] = adj[b, a] = True
-    feats = rng.normal(size=(n, 8)).astype(np.float32)
+    feats = rng.normal(size=(n, len(INPUT_FEATURES))).astype(np.float32)
     current = int(rng.integers(n))
     nbrs = np.concatenate([[current], np.flatnonzero(adj[current] & (np.arange(n) != current))])[:k]
     slots = np.full(k, -1, dtype=np.int64)
@@ -45,11 +46,11 @@ def test_encoder_attends_only_along_graph_edges():
     i = int(np.flatnonzero(adj.sum(1) < 12)[0])
     j = int(np.flatnonzero(~adj[i])[0])  # a node i cannot see
     with torch.no_grad():
-        h = trunk.embed(b["features"])
+        h = trunk.embed(b["features"][..., :8])
         out = trunk.encoder[0](h, attention_bias(b["adj"]))
         b2 = {k: v.clone() for k, v in b.items()}
         b2["features"][0, j] += 5.0
-        out2 = trunk.encoder[0](trunk.embed(b2["features"]), attention_bias(b2["adj"]))
+        out2 = trunk.encoder[0](trunk.embed(b2["features"][..., :8]), attention_bias(b2["adj"]))
     assert torch.allclose(out[0, i], out2[0, i], atol=1e-6)  # unchanged: j is not i's neighbour
     assert not torch.allclose(out[0, j], out2[0, j])
 
@@ -101,7 +102,7 @@ def test_model_file_round_trip_and_bad_files(tmp_path, net):
 
 
 def test_path_features_follow_the_graph_not_the_straight_line():
-    from ir2swarm.observation import Observation
+    from ir2swarm.observation import FEATURES, Observation
     from ir2swarm.policy.batch import PATH_CLIP, PATH_SCALE, from_observation
 
     # a U: 0 - 1 - 2 - 3 with 3 right below 0 (close in a straight line, far along the graph)
@@ -109,7 +110,7 @@ def test_path_features_follow_the_graph_not_the_straight_line():
     adj = np.eye(5, dtype=bool)
     for a, b in ((0, 1), (1, 2), (2, 3)):
         adj[a, b] = adj[b, a] = True  # node 4 is cut off
-    feats = np.zeros((5, 6), np.float32)
+    feats = np.zeros((5, len(FEATURES)), np.float32)
     feats[3, 2] = 0.5  # only node 3 sees frontier
     slots = np.array([0, 1, -1])
     obs = Observation(xy[:, 1] * 1000 + xy[:, 0], xy, feats, adj, 0, slots, slots >= 0)
@@ -119,3 +120,25 @@ def test_path_features_follow_the_graph_not_the_straight_line():
     assert to_frontier[:4] == pytest.approx([250, 150, 100, 0])
     assert g.features[4, 6] == g.features[4, 7] == PATH_CLIP  # unreachable
     assert g.features[0, 0] == 0 and g.features[1, 0] == 0.0 + feats[1, 0] - feats[0, 0]
+
+
+def test_goal_features_follow_the_paper_and_path_features_and_old_models_ignore_them():
+    from ir2swarm.observation import FEATURES, Observation
+    from ir2swarm.policy.batch import INPUT_FEATURES, from_observation
+
+    assert INPUT_FEATURES[:8] == FEATURES[:6] + ("path_from_robot", "path_to_frontier")
+    xy = np.array([[0, 0], [10, 0], [20, 0]])
+    adj = np.eye(3, dtype=bool) | np.eye(3, k=1, dtype=bool) | np.eye(3, k=-1, dtype=bool)
+    feats = np.zeros((3, len(FEATURES)), np.float32)
+    feats[2, FEATURES.index("goal_lower")] = 1.0
+    feats[1, FEATURES.index("own_goal")] = 1.0
+    slots = np.array([0, 1, -1])
+    g = from_observation(Observation(xy[:, 0], xy, feats, adj, 0, slots, slots >= 0))
+    assert g.features[:, INPUT_FEATURES.index("goal_lower")].tolist() == [0, 0, 1]
+    assert g.features[:, INPUT_FEATURES.index("own_goal")].tolist() == [0, 1, 0]
+    # a model of the 8 earlier inputs reads the same logits whatever the goal features say
+    torch.manual_seed(0)
+    old = PolicyNet(net_config({**net_config("tiny").to_dict(), "n_features": 8})).eval()
+    other = from_observation(Observation(xy[:, 0], xy, np.where(feats > 0, 0, feats), adj, 0, slots, slots >= 0))
+    with torch.no_grad():
+        assert torch.equal(old(collate([g])), old(collate([other])))

@@ -56,6 +56,7 @@ class IR2Planner(GraphPlanner):
             raise ConfigError(f"planner.map_surplus: expected model, on or off, got {self.knobs['map_surplus']!r}")
         self._policy = policy  # injected by training; else loaded lazily from the model file
         self.model_meta: dict = {}
+        self.goal: tuple[int, int] | None = None  # shared as the intent: see heading()
 
     @property
     def policy(self):
@@ -73,9 +74,11 @@ class IR2Planner(GraphPlanner):
         return self.knobs["map_surplus"] == "on"
 
     # -- one decision in two halves ----------------------------------------------------------------
-    def prepare(self, view: RobotView, source: GraphPlanner | None = None) -> Prepared | None:
+    def prepare(self, view: RobotView, source: GraphPlanner | None = None, own_goal=False) -> Prepared | None:
         """Observation of this decision. `source`: a teacher planner of the same robot that has just
-        decided on this view; its graph (built the same way) is read instead of keeping a second one."""
+        decided on this view; its graph (built the same way) is read instead of keeping a second one.
+        own_goal: the goal this robot shared at its previous decision (default: this planner's own;
+        a training env passes the one the robot actually broadcast, e.g. its teacher's)."""
         keeper = source or self
         if source is None:
             g = self.refresh(view)
@@ -85,7 +88,8 @@ class IR2Planner(GraphPlanner):
             g = source.graph.combined
         if len(g) == 0:
             return None
-        obs = keeper.observation(view, self.obs_params, map_surplus=self.map_surplus)
+        goal = self.goal if own_goal is False else own_goal
+        obs = keeper.observation(view, self.obs_params, map_surplus=self.map_surplus, own_goal=goal)
         return Prepared(g, obs, from_observation(obs))
 
     def act(self, view: RobotView, prep: Prepared | None, slot: int) -> Decision:
@@ -94,9 +98,12 @@ class IR2Planner(GraphPlanner):
         node = int(prep.obs.neighbor_indices[slot])
         if node < 0:
             raise ValueError(f"slot {slot} is empty")
-        return Decision(self.drive_to(view.position, self.waypoint(prep.graph, node)))
+        self.goal = heading(prep.graph, node)
+        return Decision(self.drive_to(view.position, self.waypoint(prep.graph, node)),
+                        {"goal": list(self.goal) if self.goal is not None else None})
 
     def choose(self, prep: Prepared) -> int:
+        """The action slot: greedy, or sampled with the `sample` knob."""
         with torch.no_grad():
             logits = self.policy(collate([prep.inputs]))[0]
         if self.knobs["sample"]:
@@ -117,3 +124,17 @@ class IR2Planner(GraphPlanner):
         self.route = [node_xy]
         self._cap_hop(here)
         return self.route[0]
+
+
+def heading(g: CombinedGraph, node: int) -> tuple[int, int] | None:
+    """The goal a move to `node` heads for, shared with teammates like a baseline's goal: the node
+    with utility nearest to it along the graph (None when no node has any)."""
+    has = g.utility > 0
+    if not has.any():
+        return None
+    dist, _ = g.dijkstra(node)
+    dist = np.where(has, dist, np.inf)
+    best = int(np.argmin(dist))
+    if not np.isfinite(dist[best]):
+        return None
+    return int(g.xy[best, 0]), int(g.xy[best, 1])

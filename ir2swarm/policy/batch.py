@@ -7,7 +7,8 @@ the adjacency as CSR neighbour lists (self loop first), the current node and the
 The network reads the observation's features (`ir2swarm.observation.FEATURES`) with x, y made
 relative to the robot's node (the observation keeps absolute map coordinates for every other
 reader: a policy should not have to relearn a corridor for every place it appears in), plus two
-features derived from the same observation, its graph and utilities (`INPUT_FEATURES`):
+features derived from the same observation, its graph and utilities (`INPUT_FEATURES`, between
+the paper's six and the observation's goal features):
   path_from_robot   shortest-path length along the graph from the robot's node, / PATH_SCALE
   path_to_frontier  shortest-path length to the nearest node with utility > 0, / PATH_SCALE
 (both clipped at PATH_CLIP; unreachable = PATH_CLIP). Attention layers only pass information a few
@@ -28,7 +29,12 @@ from scipy.sparse.csgraph import dijkstra
 
 from ir2swarm.observation import FEATURES, Observation
 
-INPUT_FEATURES = FEATURES + ("path_from_robot", "path_to_frontier")
+PAPER_FEATURES = FEATURES[:6]  # x, y, utility, guidepost, position, map_surplus
+PATH_FEATURES = ("path_from_robot", "path_to_frontier")
+GOAL_FEATURES = FEATURES[6:]  # goal_lower, goal_higher, own_goal
+# Order matters: a model reads the first NetConfig.n_features columns, so models trained before the
+# goal features were added (n_features 8) still read exactly what they were trained on.
+INPUT_FEATURES = PAPER_FEATURES + PATH_FEATURES + GOAL_FEATURES
 PATH_SCALE = 100.0  # cells
 PATH_CLIP = 10.0
 
@@ -54,14 +60,16 @@ class GraphInput:
 def from_observation(obs: Observation) -> GraphInput:
     n = len(obs.features)
     feats = np.empty((n, len(INPUT_FEATURES)), dtype=np.float32)
-    feats[:, : len(FEATURES)] = obs.features
+    p, q = len(PAPER_FEATURES), len(PAPER_FEATURES) + len(PATH_FEATURES)
+    feats[:, :p] = obs.features[:, :p]
+    feats[:, q:] = obs.features[:, p:]
     feats[:, 0:2] -= obs.features[obs.current_index, 0:2]
     adj = np.asarray(obs.adjacency, dtype=bool)
     rows, cols = np.nonzero(adj | np.eye(n, dtype=bool))
     order = np.lexsort((cols != rows, rows))  # by row, the node itself first
     rows, cols = rows[order], cols[order]
     indptr = np.searchsorted(rows, np.arange(n + 1)).astype(np.int32)
-    feats[:, len(FEATURES):] = path_features(obs, rows, cols)
+    feats[:, p:q] = path_features(obs, rows, cols)
     return GraphInput(feats, indptr, cols.astype(np.int32), int(obs.current_index),
                       np.asarray(obs.neighbor_indices, dtype=np.int64).copy(), np.asarray(obs.neighbor_mask, dtype=bool).copy())
 

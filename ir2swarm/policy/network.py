@@ -1,7 +1,8 @@
 """The IR2 attention network: graph encoder, current-node decoder, pointer policy and slot critics.
 
 Shapes (B graphs padded to the batch's largest node count N, K action slots):
-  features  float [B, N, F]   node features (ir2swarm.observation.FEATURES)
+  features  float [B, N, F]   node features (ir2swarm.policy.batch.INPUT_FEATURES; the first
+                              n_features are read, F may be larger)
   adj       bool  [B, N, N]   graph adjacency with self loops (a padded node sees only itself)
   node_mask bool  [B, N]      True for real nodes
   current   long  [B]         index of the robot's node
@@ -31,7 +32,7 @@ from torch.nn import functional as F
 
 @dataclass(frozen=True)
 class NetConfig:
-    n_features: int = 8  # len(ir2swarm.policy.batch.INPUT_FEATURES)
+    n_features: int = 11  # the first n of ir2swarm.policy.batch.INPUT_FEATURES (8: models before the goal features)
     dim: int = 128
     encoder_layers: int = 6
     heads: int = 8
@@ -143,7 +144,7 @@ class GraphTrunk(nn.Module):
         self.project = nn.Linear(2 * cfg.dim, cfg.dim)
 
     def forward(self, batch: dict):
-        h = self.embed(batch["features"])
+        h = self.embed(batch["features"][..., : self.cfg.n_features])
         bias = attention_bias(batch["adj"])
         for layer in self.encoder:
             h = layer(h, bias)

@@ -81,9 +81,10 @@ class SwarmEnv:
             return self.prepared
         exchange(self.teachers, self.info)
         self.prepared = []
-        for s, t, v in zip(self.students, self.teachers, self.views):
+        for s, t, v, r in zip(self.students, self.teachers, self.views, self.sim.robots):
+            shared = r.intent.get("goal")  # what the robot broadcast at its previous decision (the teacher's)
             d = t.decide(v)
-            prep = s.prepare(v, source=t)
+            prep = s.prepare(v, source=t, own_goal=tuple(shared) if shared is not None else None)
             self.prepared.append(prep)
             self.teacher_decisions.append(d)
             self.labels.append(teacher_slot(t, d, prep))
