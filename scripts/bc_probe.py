@@ -11,7 +11,7 @@ import numpy as np, torch
 from ir2swarm.config import to_dict
 from ir2swarm.train.config import load_train_config
 from ir2swarm.train.rollout import Rollouts
-from ir2swarm.train.sac import BCLearner, SampleBuffer
+from ir2swarm.train.sac import BCLearner
 from ir2swarm.policy import PolicyNet, net_config, collate
 
 torch.set_num_threads(1)

@@ -1,7 +1,7 @@
 import numpy as np
 import pytest
 
-from conftest import bfs_frontier_target, corridor_world
+from conftest import bfs_frontier_target
 from ir2swarm.config import CommsConfig, SimConfig
 from ir2swarm.maps import GroundTruth, generate
 from ir2swarm.sim import Simulator

@@ -11,8 +11,8 @@ import pytest
 import torch
 
 from ir2swarm.config import ConfigError, load_config
-from ir2swarm.maps import GroundTruth, generate
-from ir2swarm.policy import PolicyNet, collate, net_config
+from ir2swarm.maps import GroundTruth
+from ir2swarm.policy import PolicyNet, net_config
 from ir2swarm.train.config import load_train_config
 from ir2swarm.train.env import SwarmEnv
 from ir2swarm.train.reward import RewardConfig, frontier_removed, pooled_frontier, step_rewards

@@ -29,7 +29,6 @@ import os
 import statistics
 import tempfile
 import time
-from pathlib import Path
 
 import cv2
 import numpy as np

@@ -564,7 +564,6 @@ class PursuitPlanner(GraphPlanner):
         of its plan has been tried since the last news of it."""
         k_ = self.knobs
         rec = view.teammates[k]
-        intent = rec.intent or {}
         chain, last_route, cum, progress, speed_k = extended_chain(rec, view.step, self.speed(view), k_["ambush_pace"])
         t_k = (cum - progress) / speed_k  # steps from now until k is expected there
         nodes = np.array([reachable_nearest(g, D_me, p) for p in chain])

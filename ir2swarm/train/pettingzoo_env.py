@@ -31,7 +31,6 @@ A graph larger than `max_nodes` raises `ValueError` naming the knob: nothing is 
 
 from __future__ import annotations
 
-import functools
 from typing import Any
 
 import numpy as np
