@@ -258,14 +258,21 @@ def test_own_goal_marks_the_node_at_the_previous_decision_s_goal():
     assert obs.node_xy[obs.features[:, OWN_GOAL] == 1].tolist() == [[150, 10]]  # the nearest node
 
 
-def test_ir2_heading_is_the_utility_node_nearest_along_the_graph():
+def test_ir2_heading_is_the_best_utility_per_distance_node_the_move_brings_closer():
     from ir2swarm.planners.ir2 import heading
 
     g, grid, frontier = corridor(frontier_at=150)
-    g.update(grid, frontier, (10, 10), {})
+    g.update(grid, frontier, (70, 10), {})
+    obs = build_observation(g, (70, 10), {}, 1000, (), OBS)
     c = g.combined
-    seeing = c.xy[c.utility > 0]
-    assert len(seeing) and heading(c, 0) == tuple(seeing[np.argmin(seeing[:, 0])].tolist())
-    g2, grid2, frontier2 = corridor()  # nothing left to see: no goal to share
-    g2.update(grid2, frontier2, (10, 10), {})
-    assert heading(g2.combined, 0) is None
+    x = obs.node_xy[:, 0]
+    cur = obs.current_index
+    seeing = np.flatnonzero(c.utility > 0)
+    assert len(seeing) and x[seeing].min() > 70
+    ahead, behind = int(np.flatnonzero(x == 90)[0]), int(np.flatnonzero(x == 50)[0])
+    best = seeing[np.argmax(np.sqrt(c.utility[seeing]) / (np.abs(x[seeing] - 70) + 10.0))]
+    assert heading(c, obs, ahead) == (int(x[best]), 10)
+    assert heading(c, obs, behind) is None  # moving away from every frontier heads nowhere
+    assert heading(c, obs, cur) is None  # nor does staying
+    visited = build_observation(g, (70, 10), {}, 1000, c.ids[seeing], OBS)  # every seeing node visited
+    assert heading(c, visited, ahead) is None

@@ -22,7 +22,7 @@ import numpy as np
 import torch
 
 from ir2swarm.graph import CombinedGraph
-from ir2swarm.observation import Observation, ObservationParams
+from ir2swarm.observation import FEATURES, Observation, ObservationParams
 from ir2swarm.planners.base import Decision, RobotView, check_params
 from ir2swarm.planners.common import MOTION_DEFAULTS, GraphPlanner
 from ir2swarm.policy import GraphInput, collate, from_observation, load_model
@@ -98,7 +98,7 @@ class IR2Planner(GraphPlanner):
         node = int(prep.obs.neighbor_indices[slot])
         if node < 0:
             raise ValueError(f"slot {slot} is empty")
-        self.goal = heading(prep.graph, node)
+        self.goal = heading(prep.graph, prep.obs, node)
         return Decision(self.drive_to(view.position, self.waypoint(prep.graph, node)),
                         {"goal": list(self.goal) if self.goal is not None else None})
 
@@ -126,15 +126,27 @@ class IR2Planner(GraphPlanner):
         return self.route[0]
 
 
-def heading(g: CombinedGraph, node: int) -> tuple[int, int] | None:
-    """The goal a move to `node` heads for, shared with teammates like a baseline's goal: the node
-    with utility nearest to it along the graph (None when no node has any)."""
-    has = g.utility > 0
-    if not has.any():
+def heading(g: CombinedGraph, obs: Observation, node: int) -> tuple[int, int] | None:
+    """The goal a move to `node` heads for, shared with teammates like a baseline's goal: of the
+    nodes with utility not visited yet that the move brings closer (along the graph), the one with
+    the best utility per distance (nearest's score: sqrt(utility) / (distance + 10)); None when the
+    move brings none closer (a robot staying put heads nowhere).
+
+    Not simply the nearest utility node: that is usually the chosen node itself, so the robot's
+    own_goal would mark where it stands and its claims only its own surroundings, unlike the goals
+    its teacher shared in training (a student trained so stood still on its own goal)."""
+    current = int(obs.current_index)
+    if node == current:
         return None
-    dist, _ = g.dijkstra(node)
-    dist = np.where(has, dist, np.inf)
-    best = int(np.argmin(dist))
-    if not np.isfinite(dist[best]):
+    f = obs.features
+    candidates = (f[:, FEATURES.index("utility")] > 0) & (f[:, FEATURES.index("guidepost")] == 0)
+    if not candidates.any():
         return None
+    d_cur, _ = g.dijkstra(current)
+    d_nb, _ = g.dijkstra(node)
+    closer = candidates & np.isfinite(d_cur) & (d_nb < d_cur - 1e-6)
+    if not closer.any():
+        return None
+    score = np.where(closer, np.sqrt(np.maximum(g.utility, 0)) / (d_cur + 10.0), -np.inf)
+    best = int(np.argmax(score))
     return int(g.xy[best, 0]), int(g.xy[best, 1])
