@@ -15,14 +15,17 @@ Each node of the combined graph carries six features, in the order of FEATURES:
                 s_j = d_j (dM' - s_min) / d_k + s_min  (dM' = dM * surplus_scale; d_j the distance
                 along the path, d_k its length), the maximum over overlapping paths, 0 elsewhere.
 Three coordination features beyond the paper's five (session 8; the paper's robots share poses
-only, ours also share the goal they head for, as every baseline here does):
-  goal_lower    1 on nodes within claim_radius of a goal shared by a teammate with a lower id
+only, ours also share where they head, as every baseline here shares its goal). The heading is
+`intent["heading"]`, set by `ir2swarm.planners.ir2.heading` from the move actually made, in
+training (whoever drove) as at evaluation and in the runtime, so the features mean the same
+everywhere:
+  goal_lower    1 on nodes within claim_radius of the heading shared by a teammate with a lower id
                 (heard at most claim_max_age steps ago), else 0
   goal_higher   the same for teammates with a higher id (lower ids choose first in the baselines'
                 allocation, so the two are kept apart)
-  own_goal      1 on the node at the goal this robot shared at its previous decision, else 0
-A student imitating a baseline cannot follow its claims and its hysteresis without them: the
-teacher's choice depends on them, and robots in contact otherwise see the same graph and herd.
+  own_goal      1 on the node at this robot's heading of its previous decision, else 0
+Without them robots in contact see the same graph and herd (corridor success 30 %, connected
+0.68, models/README.md).
 Sources of the defaults: authors = marmotlab/IR2-Multi-Robot-RL-Exploration parameter.py.
 
 Which teammates to pass: the planner's view (`GraphPlanner.believed`), where a believed pose the
@@ -82,9 +85,9 @@ def build_observation(graph: Any, robot_xy, teammates: Mapping[int, Any], own_ex
     teammates: id -> object with `.position` ((x, y) or None when unknown) and `.explored_cells`
     (int or None). visited: node ids (y * W + x) this robot has visited (each counts once), or a
     mapping node id -> visit count (`GraphPlanner.visits`). map_surplus=False is the ablation:
-    that feature is all zeros. The goal features read `.intent["goal"]` and `.step` of each
+    that feature is all zeros. The goal features read `.intent["heading"]` and `.step` of each
     teammate record; they need robot_id and step (the decision's), and own_goal ((x, y) or None) is
-    the goal this robot shared at its previous decision.
+    this robot's heading at its previous decision.
     """
     p = params or ObservationParams()
     g: CombinedGraph = graph.combined if hasattr(graph, "combined") else graph
@@ -141,11 +144,11 @@ def guidepost(ids: np.ndarray, visited, cap: float) -> np.ndarray:
 
 
 def teammate_goals(teammates: Mapping[int, Any], robot_id: int, step: int, max_age: int) -> tuple[np.ndarray, np.ndarray]:
-    """Goals ([M, 2] float) shared by lower-id and by higher-id teammates, heard <= max_age ago."""
+    """Headings ([M, 2] float) shared by lower-id and by higher-id teammates, heard <= max_age ago."""
     lower, higher = [], []
     for k, t in teammates.items():
         intent = getattr(t, "intent", None) or {}
-        goal = intent.get("goal") if isinstance(intent, Mapping) else None
+        goal = intent.get("heading") if isinstance(intent, Mapping) else None
         if goal is None or step - int(getattr(t, "step", step)) > max_age:
             continue
         (lower if k < robot_id else higher).append(goal[:2])

@@ -237,9 +237,9 @@ GOAL_LOWER, GOAL_HIGHER, OWN_GOAL = (FEATURES.index(f) for f in ("goal_lower", "
 
 def test_teammates_goals_mark_nodes_within_the_claim_radius_split_by_id():
     g, grid, frontier = corridor()
-    mates = {0: Heard((10, 10), 0, 95, {"goal": [190, 10]}),  # lower id than robot 1: marks x >= 130
-             2: Heard((30, 10), 0, 99, {"goal": [10, 10]}),  # higher id: marks x <= 70
-             3: Heard((50, 10), 0, 50, {"goal": [110, 10]})}  # heard 50 steps ago: too old, ignored
+    mates = {0: Heard((10, 10), 0, 95, {"heading": [190, 10], "goal": [10, 10]}),  # lower id than robot 1: marks x >= 130 (a baseline's goal is not read)
+             2: Heard((30, 10), 0, 99, {"heading": [10, 10]}),  # higher id: marks x <= 70
+             3: Heard((50, 10), 0, 50, {"heading": [110, 10]})}  # heard 50 steps ago: too old, ignored
     g.update(grid, frontier, (10, 10), {k: t.position for k, t in mates.items()})
     obs = build_observation(g, (10, 10), mates, 1000, (), OBS, robot_id=1, step=100)
     x = obs.node_xy[:, 0]

@@ -56,7 +56,7 @@ class IR2Planner(GraphPlanner):
             raise ConfigError(f"planner.map_surplus: expected model, on or off, got {self.knobs['map_surplus']!r}")
         self._policy = policy  # injected by training; else loaded lazily from the model file
         self.model_meta: dict = {}
-        self.goal: tuple[int, int] | None = None  # shared as the intent: see heading()
+        self.goal: tuple[int, int] | None = None  # shared as intent["heading"]: see heading()
 
     @property
     def policy(self):
@@ -77,8 +77,8 @@ class IR2Planner(GraphPlanner):
     def prepare(self, view: RobotView, source: GraphPlanner | None = None, own_goal=False) -> Prepared | None:
         """Observation of this decision. `source`: a teacher planner of the same robot that has just
         decided on this view; its graph (built the same way) is read instead of keeping a second one.
-        own_goal: the goal this robot shared at its previous decision (default: this planner's own;
-        a training env passes the one the robot actually broadcast, e.g. its teacher's)."""
+        own_goal: this robot's heading at its previous decision (default: this planner's own; a
+        training env passes the one the robot broadcast, computed from the move actually made)."""
         keeper = source or self
         if source is None:
             g = self.refresh(view)
@@ -100,7 +100,7 @@ class IR2Planner(GraphPlanner):
             raise ValueError(f"slot {slot} is empty")
         self.goal = heading(prep.graph, prep.obs, node)
         return Decision(self.drive_to(view.position, self.waypoint(prep.graph, node)),
-                        {"goal": list(self.goal) if self.goal is not None else None})
+                        {"heading": list(self.goal) if self.goal is not None else None})
 
     def choose(self, prep: Prepared) -> int:
         """The action slot: greedy, or sampled with the `sample` knob."""
@@ -127,7 +127,7 @@ class IR2Planner(GraphPlanner):
 
 
 def heading(g: CombinedGraph, obs: Observation, node: int) -> tuple[int, int] | None:
-    """The goal a move to `node` heads for, shared with teammates like a baseline's goal: of the
+    """Where a move to `node` heads, shared with teammates as intent["heading"]: of the
     nodes with utility not visited yet that the move brings closer (along the graph), the one with
     the best utility per distance (nearest's score: sqrt(utility) / (distance + 10)); None when the
     move brings none closer (a robot staying put heads nowhere).

@@ -27,7 +27,7 @@ import numpy as np
 from ir2swarm import wire
 from ir2swarm.wire import WireError
 
-_CELL_FIELDS = ("goal", "target", "route", "tour", "frontier")  # intent fields that hold map points
+_CELL_FIELDS = ("goal", "heading", "target", "route", "tour", "frontier")  # intent fields that hold map points
 
 
 @dataclass

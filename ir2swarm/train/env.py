@@ -19,7 +19,7 @@ from ir2swarm.eval.episode import exchange, views
 from ir2swarm.maps import GroundTruth
 from ir2swarm.planners import make_planner
 from ir2swarm.planners.base import Decision, Planner
-from ir2swarm.planners.ir2 import IR2Planner, Prepared
+from ir2swarm.planners.ir2 import IR2Planner, Prepared, heading
 from ir2swarm.sim import Simulator, StepInfo
 from ir2swarm.train.reward import RewardConfig, frontier_removed, pooled_frontier, step_rewards
 
@@ -82,7 +82,7 @@ class SwarmEnv:
         exchange(self.teachers, self.info)
         self.prepared = []
         for s, t, v, r in zip(self.students, self.teachers, self.views, self.sim.robots):
-            shared = r.intent.get("goal")  # what the robot broadcast at its previous decision (the teacher's)
+            shared = r.intent.get("heading")  # broadcast at the previous decision (see step)
             d = t.decide(v)
             prep = s.prepare(v, source=t, own_goal=tuple(shared) if shared is not None else None)
             self.prepared.append(prep)
@@ -106,8 +106,13 @@ class SwarmEnv:
                 d = self.students[i].act(self.views[i], prep, slot)
             chosen.append(slot)
             targets.append(d.target)
-            # the teachers coordinate through their intents (claims, routes) as when they drive
-            intents.append(self.teacher_decisions[i].intent if self.teachers else d.intent)
+            if self.teachers:
+                # the teachers coordinate through their own intents (claims, routes) as when they
+                # drive; the heading the students read is that of the move made, whoever made it
+                goal = heading(prep.graph, prep.obs, int(prep.obs.neighbor_indices[slot])) if prep is not None else None
+                intents.append({**self.teacher_decisions[i].intent, "heading": list(goal) if goal is not None else None})
+            else:
+                intents.append(d.intent)
         before = np.array(sim.distances())
         self.info = sim.step(targets, intents)
         travelled = np.array(sim.distances()) - before
