@@ -4,7 +4,7 @@
 # ir2swarm/train/config.py and only what is changed here differs.
 stage: 1
 map_surplus: false       # the ablation: map-surplus feature zeroed, no surplus reward (same budget as stage 1)
-network: small            # dim 64, 3 layers, 4 heads: ~4x cheaper per update than the authors' preset
+network: small-8          # 8 inputs, as trained in session 7 (resumable)
 out: models/train/stage1-nosurplus
 seed: 1
 workers: 1                # one Ray rollout actor; the learner runs in the driver (2 cores)

@@ -2,7 +2,7 @@
 # from stage 1's weights. DAgger continues (beta low), then discrete SAC with a critic warm-up and
 # a BC term so the young critics do not undo the warm start.
 stage: 2
-network: small
+network: small-8            # 8 inputs, as trained in sessions 5-7 (resumable)
 init_from: models/train/stage1/checkpoint.pt
 out: models/train/stage2
 seed: 2

@@ -47,6 +47,8 @@ class NetConfig:
 PRESETS = {
     "paper": NetConfig(),
     "small": NetConfig(dim=64, encoder_layers=3, heads=4, ff_dim=256),
+    # "small" before the goal features (sessions 5-7: 8 inputs), so those runs stay resumable
+    "small-8": NetConfig(n_features=8, dim=64, encoder_layers=3, heads=4, ff_dim=256),
     "tiny": NetConfig(dim=16, encoder_layers=1, heads=2, ff_dim=32),  # tests only
 }
 
