@@ -81,6 +81,39 @@ def test_teacher_labels_point_along_the_teacher_s_move():
     assert steps > 3
 
 
+def test_shared_heading_is_that_of_the_move_made_and_returns_as_own_goal():
+    """Students read teammates' headings and their own previous one; in training these must be the
+    headings of the moves actually made (teacher or student), as ir2 robots share them at eval."""
+    from ir2swarm.observation import FEATURES
+    from ir2swarm.planners.ir2 import heading
+
+    cfg = load_config(None, {"sim": {"max_steps": 12, "sensor_range": 20}})
+    env = SwarmEnv(cfg, teacher="nearest", policy=PolicyNet(net_config("tiny")))
+    preps = env.reset(small_map(), 2, seed=3)
+    own = FEATURES.index("own_goal")
+    seen_heading = 0
+    for step in range(10):
+        slots = [int(p.obs.neighbor_mask.sum()) - 1 if p is not None else 0 for p in preps]  # the student's own picks
+        use_teacher = [step % 2 == 0, step % 2 == 1]  # each robot alternates teacher / student moves
+        taken = [env.labels[i] if use_teacher[i] else slots[i] for i in range(2)]
+        expected = [heading(p.graph, p.obs, int(p.obs.neighbor_indices[a])) if p is not None else None
+                    for p, a in zip(preps, taken)]
+        res = env.step(slots, use_teacher)
+        for r, h in zip(env.sim.robots, expected):
+            assert r.intent.get("heading") == (list(h) if h is not None else None)
+            assert "goal" in r.intent  # the teacher's own intent travels on beside it
+        if res.done or res.truncated:
+            break
+        preps = env.observe()
+        for p, h in zip(preps, expected):
+            if p is not None and h is not None:
+                marked = p.obs.node_xy[p.obs.features[:, own] == 1]
+                assert len(marked) == 1
+                assert np.hypot(*(marked[0] - np.asarray(h))) <= np.hypot(*(p.obs.node_xy - np.asarray(h)).T).min() + 1e-9
+                seen_heading += 1
+    assert seen_heading > 3
+
+
 def test_training_seeds_avoid_evaluation_seeds():
     cfg = load_train_config(SMOKE)
     seeds = {episode_spec(cfg, i, None)["seed"] for i in range(200)}
