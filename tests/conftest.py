@@ -53,3 +53,15 @@ def bfs_frontier_target(belief, position, hop=10):
 @pytest.fixture
 def strip():
     return corridor_world()
+
+
+@pytest.fixture(autouse=True, scope="session")
+def _sigint_delivered_as_in_a_terminal():
+    """A suite started in the background by a script (`cmd &`) inherits SIGINT ignored, and so would
+    every process it starts: the Ctrl-C tests would then fail for a reason outside the code. A Python
+    handler here is reset to the default on exec, so the children get Ctrl-C as from a terminal."""
+    import signal
+
+    if signal.getsignal(signal.SIGINT) is signal.SIG_IGN:
+        signal.signal(signal.SIGINT, signal.default_int_handler)
+    yield
