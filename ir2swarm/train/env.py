@@ -109,8 +109,12 @@ class SwarmEnv:
             if self.teachers:
                 # the teachers coordinate through their own intents (claims, routes) as when they
                 # drive; the heading the students read is that of the move made, whoever made it
-                goal = heading(prep.graph, prep.obs, int(prep.obs.neighbor_indices[slot])) if prep is not None else None
-                intents.append({**self.teacher_decisions[i].intent, "heading": list(goal) if goal is not None else None})
+                # (a student's act() has set it already)
+                shared = d.intent.get("heading")
+                if use_teacher[i] and prep is not None:
+                    goal = heading(prep.graph, prep.obs, int(prep.obs.neighbor_indices[slot]))
+                    shared = list(goal) if goal is not None else None
+                intents.append({**self.teacher_decisions[i].intent, "heading": shared})
             else:
                 intents.append(d.intent)
         before = np.array(sim.distances())
