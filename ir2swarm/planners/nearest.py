@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from ir2swarm.observation import near_any
 from ir2swarm.planners.base import Decision, RobotView, check_params
 from ir2swarm.planners.common import MOTION_DEFAULTS, GraphPlanner
 
@@ -57,8 +58,7 @@ class NearestFrontierPlanner(GraphPlanner):
         score[np.isin(g.ids, self.visited_ids())] = 0.0
         claims = self.claimed_goals(view)
         if len(claims):
-            d2 = ((g.xy[:, None, :] - claims[None]) ** 2).sum(-1).min(1)
-            score = np.where(d2 <= k["claim_radius"] ** 2, score * k["claim_discount"], score)
+            score = np.where(near_any(g.xy, claims, k["claim_radius"]) > 0, score * k["claim_discount"], score)
         return score
 
     def decide(self, view: RobotView) -> Decision:
