@@ -77,7 +77,9 @@ class RuntimeConfig:
     lease: float = 10.0
     broker_restarts: int = 3  # launch brings a dead comms broker back this many times
     router_timeout: float = 30.0  # a process cut off from the router waits this long for it to come back
-    liveliness_grace: float = 0.3  # around our own router outage, a token must stay gone this long to count as lost
+    # around our own router outage, a token must stay gone this long (of router connectivity) to
+    # count as lost: longer than the clients' reconnections spread (1 s retries, runtime.session)
+    liveliness_grace: float = 2.0
     min_tick: float = 0.0  # lockstep: a tick lasts at least this long (watching live; results unchanged)
 
     def __post_init__(self) -> None:

@@ -26,7 +26,7 @@ from ir2swarm.planners.base import RobotView
 from ir2swarm.runtime import process, validate
 from ir2swarm.runtime.defaults import DEFAULT_PLANNER
 from ir2swarm.runtime.seeds import episode_seed_for_run
-from ir2swarm.runtime.presence import WORLD_STOP_WAIT, Presence
+from ir2swarm.runtime.presence import REJOIN_PAUSE, WORLD_STOP_WAIT, Presence
 from ir2swarm.runtime.session import Inbox, client_session, publisher
 from ir2swarm.sim import TeammateRecord, hop_records
 from robot_agent.resync import ResyncClient
@@ -156,7 +156,7 @@ class Agent:
         said = False
         while not process.stop_requested():
             if not any(r.ok is not None for r in session.liveliness().get(key, timeout=1.0)):
-                time.sleep(2 * self.cfg.runtime.liveliness_grace)  # so the world sees it gone, then us
+                time.sleep(REJOIN_PAUSE)  # so the world sees it gone, then us
                 return
             if not said:
                 self.log(f"robot {self.id}'s previous process is still up; waiting for it to go")

@@ -2,10 +2,12 @@
 
 A token's DELETE means its process is gone only while we are linked to the router: when our own
 link drops (a router restart), every remote token reads as gone at once, and comes back when the
-link does. So a DELETE that arrives while our link has held since the last poll counts at once
-(then a PUT of the same token is a new process, e.g. a broker restarted by launch), and one that
-arrives around an outage of ours counts only once the token has stayed away for `grace` seconds
-of router connectivity (back within that time: it was our outage, not a loss).
+link does and its owner has reconnected too. So a DELETE counts at once only while our link has
+held since the last poll and for `grace` seconds before it (then a PUT of the same token is a new
+process, e.g. a broker restarted by launch); one that arrives around an outage of ours counts
+only once the token has stayed away for `grace` seconds of router connectivity (back within that
+time: it was an outage, not a loss). `grace` must exceed the spread of the clients' reconnection
+times (`ir2swarm.runtime.session` retries every second at most).
 """
 
 from __future__ import annotations
@@ -18,6 +20,10 @@ from ir2swarm import wire
 
 Member = tuple[str, str]  # (role, id) as in the token key
 WORLD_STOP_WAIT = 0.5  # s: a world that ends cleanly sends `stop` just before its token goes
+# s: a rejoining robot waits this long between its predecessor's token going and declaring its own,
+# so the world (polling every tick, at most 50 ms apart; a DELETE on a steady link counts at once)
+# sees one process go and the next come rather than one token that never left
+REJOIN_PAUSE = 0.5
 
 
 def router_connected(session: zenoh.Session) -> bool:
@@ -28,20 +34,24 @@ def router_connected(session: zenoh.Session) -> bool:
 class Presence:
     """Polled from the owner's loop (never in a callback): `poll()` -> (came, went) since last time."""
 
-    def __init__(self, session: zenoh.Session, key_expr: str, grace: float):
+    def __init__(self, session: zenoh.Session, key_expr: str, grace: float, clock=time.monotonic):
         self._session = session
+        self._clock = clock
         self._sub = session.liveliness().declare_subscriber(key_expr, zenoh.handlers.FifoChannel(1024), history=True)
         self.grace = grace
         self.up: set[Member] = set()
         self._leaving: dict[Member, float] = {}  # member -> when its token went
         self._gone_at: dict[Member, float] = {}  # member -> when it was reported gone (until it is back)
-        self._linked_since: float | None = time.monotonic() if router_connected(session) else None
-        self.outage_since: float | None = None if self._linked_since is not None else time.monotonic()
+        now = clock()
+        # linked from the start counts as linked for `grace` already: no outage of ours to blame
+        self._linked_since: float | None = now - grace if router_connected(session) else None
+        self.outage_since: float | None = None if self._linked_since is not None else now
         self.outages = 0  # router outages seen
+        self._outages_polled = 0  # outages seen by the last poll (check_link may see one between polls)
 
     def check_link(self) -> bool:
         """Note whether we are linked to the router now (an outage starting or ending); True if linked."""
-        now = time.monotonic()
+        now = self._clock()
         if router_connected(self._session):
             if self._linked_since is None:
                 self._linked_since, self.outage_since = now, None
@@ -52,9 +62,14 @@ class Presence:
         return False
 
     def poll(self) -> tuple[list[Member], list[Member]]:
-        now = time.monotonic()
-        was_linked, outages = self._linked_since is not None, self.outages
-        steady = self.check_link() and was_linked and self.outages == outages  # no outage of ours since
+        was_linked = self._linked_since is not None
+        linked = self.check_link()
+        now = self._clock()
+        # no outage of ours since the last poll (one noticed by check_link() between polls counts
+        # too: the DELETEs it caused may still be queued), and none just before it
+        steady = (linked and was_linked and self.outages == self._outages_polled
+                  and now - self._linked_since >= self.grace)
+        self._outages_polled = self.outages
         came: list[Member] = []
         went: list[Member] = []
         while (sample := self._sub.try_recv()) is not None:
@@ -84,8 +99,8 @@ class Presence:
     def gone_for(self, role: str, ident: int | str = 0) -> float:
         """Seconds since this member was reported gone (0 while up or never seen)."""
         since = self._gone_at.get((role, str(ident)))
-        return 0.0 if since is None else time.monotonic() - since
+        return 0.0 if since is None else self._clock() - since
 
     def cut_off_for(self) -> float:
         """Seconds since the router link dropped (0 while linked)."""
-        return 0.0 if self.outage_since is None else time.monotonic() - self.outage_since
+        return 0.0 if self.outage_since is None else self._clock() - self.outage_since
