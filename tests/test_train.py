@@ -220,3 +220,38 @@ def test_ctrl_c_checkpoints_and_stops(tmp_path):
     assert proc.returncode == 0, proc.stderr
     state = torch.load(out / "checkpoint.pt", weights_only=False)
     assert 1 <= state["episode"] < 400
+
+
+class StayPolicy(torch.nn.Module):
+    """Always prefers slot 0 (stay on the current node): the stall a greedy policy can fall into."""
+
+    def forward(self, batch):
+        mask = batch["slot_mask"]
+        logits = torch.zeros(mask.shape)
+        logits[:, 0] = 10.0
+        return logits.masked_fill(~mask, float("-inf"))
+
+
+@pytest.mark.parametrize("stay_with_utility", [True, False])
+def test_stay_is_masked_only_while_utility_is_left_and_only_when_asked(stay_with_utility):
+    from ir2swarm.planners.ir2 import stay_is_idle
+
+    cfg = load_config(None, {"sim": {"max_steps": 40, "sensor_range": 20},
+                             "planners": {"ir2": {"stay_with_utility": stay_with_utility}}})
+    env = SwarmEnv(cfg, policy=StayPolicy())
+    preps = env.reset(small_map(), 2, seed=3)
+    idle_seen = 0
+    while True:
+        slots = [s.choose(p) if p is not None else 0 for s, p in zip(env.students, preps)]
+        for p, slot in zip(preps, slots):
+            if p is not None:
+                idle = stay_is_idle(p.obs)
+                idle_seen += idle
+                assert (slot == 0) == (stay_with_utility or not idle)
+        res = env.step(slots)
+        if res.done or res.truncated:
+            break
+        preps = env.observe()
+    moved = max(env.sim.distances())
+    assert idle_seen > 0
+    assert (moved == 0) == stay_with_utility  # masked, the robots go on exploring

@@ -32,6 +32,11 @@ DEFAULTS = {
     "checkpoint": "",  # model file; "" = $IR2SWARM_MODEL or models/ir2.pt
     "map_surplus": "model",  # "model": as the model was trained (its meta); "on" / "off" (the ablation)
     "sample": False,  # sample the action (training) instead of taking the most likely one
+    # Whether the robot may stay on its node while a node of its graph still has utility. The
+    # paper's action set always holds the current node; but nothing changes for a lone robot that
+    # stays, so a greedy policy that stays once stays for good (a failure seen on hybrid maps), and
+    # its teachers never stay with utility left. False: slot 0 is masked then (in training too).
+    "stay_with_utility": True,
 }
 
 
@@ -102,10 +107,16 @@ class IR2Planner(GraphPlanner):
         return Decision(self.drive_to(view.position, self.waypoint(prep.graph, node)),
                         {"heading": list(self.goal) if self.goal is not None else None})
 
+    def allowed(self, logits: torch.Tensor, prep: Prepared) -> torch.Tensor:
+        """logits [K] with the slots this robot may not take now at -inf (`stay_with_utility`)."""
+        if self.knobs["stay_with_utility"] or not stay_is_idle(prep.obs):
+            return logits
+        return logits.masked_fill(torch.arange(len(logits)) == 0, float("-inf"))
+
     def choose(self, prep: Prepared) -> int:
         """The action slot: greedy, or sampled with the `sample` knob."""
         with torch.no_grad():
-            logits = self.policy(collate([prep.inputs]))[0]
+            logits = self.allowed(self.policy(collate([prep.inputs]))[0], prep)
         if self.knobs["sample"]:
             p = torch.softmax(logits, dim=-1).numpy().astype(np.float64)
             return int(self.rng.choice(len(p), p=p / p.sum()))
@@ -124,6 +135,12 @@ class IR2Planner(GraphPlanner):
         self.route = [node_xy]
         self._cap_hop(here)
         return self.route[0]
+
+
+def stay_is_idle(obs: Observation) -> bool:
+    """Whether staying on the current node would idle: some node has utility left and the robot
+    has somewhere else to go (slot 1 on)."""
+    return bool(obs.neighbor_mask[1:].any() and (obs.features[:, FEATURES.index("utility")] > 0).any())
 
 
 def heading(g: CombinedGraph, obs: Observation, node: int) -> tuple[int, int] | None:

@@ -62,6 +62,7 @@ class Rollouts:
             if live:
                 with torch.no_grad():
                     logits = self.policy(collate([inputs[i] for i in live]))
+                    logits = torch.stack([env.students[i].allowed(row, preps[i]) for i, row in zip(live, logits)])
                 if mode == "sac":
                     picks = torch.distributions.Categorical(logits=logits).sample().tolist()
                 else:
