@@ -130,6 +130,40 @@ def test_bad_training_config_names_the_key(tmp_path):
         load_train_config(p)
 
 
+def test_env_by_kind_sets_that_kind_s_episodes_only(tmp_path, monkeypatch):
+    from ir2swarm.config import planner_params
+    from ir2swarm.train import rollout
+
+    p = tmp_path / "t.yaml"
+    p.write_text("env: {planner: {max_hop_spacings: 2.0}, sim: {sensor_range: 60}}\n"
+                 "env_by_kind: {corridor: {planner: {split_radius: 70.0}}}\n")
+    cfg = load_train_config(p)
+    corridor, hybrid = cfg.env_config(100, "corridor"), cfg.env_config(100, "hybrid")
+    assert planner_params(corridor, "ir2") == {"max_hop_spacings": 2.0, "split_radius": 70.0}
+    assert planner_params(hybrid, "ir2") == {"max_hop_spacings": 2.0}
+    assert corridor.sim.sensor_range == 60 and corridor.sim.max_steps == 100
+    assert cfg.env == {"planner": {"max_hop_spacings": 2.0}, "sim": {"sensor_range": 60}}  # not changed
+
+    class Seen(Exception):
+        pass
+
+    def capture(env_cfg, *a, **k):
+        raise Seen(planner_params(env_cfg, "ir2"))
+
+    monkeypatch.setattr(rollout, "SwarmEnv", capture)
+    worker = rollout.Rollouts(dataclasses.asdict(cfg))
+    with pytest.raises(Seen) as seen:
+        worker.run({"mode": "greedy", "kind": "corridor", "map_seed": 1, "seed": 1, "n_robots": 2, "max_steps": 10})
+    assert seen.value.args[0]["split_radius"] == 70.0
+
+    for text, match in [("env_by_kind: {maze: {}}\n", "env_by_kind.maze: unknown map kind"),
+                        ("env_by_kind: {corridor: {planner: {split_radus: 1}}}\n", "env_by_kind.corridor: .*split_radus"),
+                        ("env_by_kind: {corridor: 3}\n", "env_by_kind.corridor: expected a mapping")]:
+        p.write_text(text)
+        with pytest.raises(ConfigError, match=match):
+            load_train_config(p)
+
+
 def _params(module: torch.nn.Module) -> dict:
     return {k: v.detach().clone() for k, v in module.state_dict().items()}
 

@@ -12,6 +12,7 @@ from pathlib import Path
 from typing import Any, Optional
 
 from ir2swarm.config import Config, ConfigError, from_dict, read_yaml_mapping
+from ir2swarm.maps.generate import KINDS
 from ir2swarm.train.reward import RewardConfig
 
 
@@ -85,9 +86,12 @@ class TrainConfig:
     reward: RewardConfig = field(default_factory=RewardConfig)
     validation: ValidationConfig = field(default_factory=ValidationConfig)
     env: dict[str, Any] = field(default_factory=dict)  # the usual Config (sim/comms/graph/planner)
+    # per generated map kind, Config sections over `env` for that kind's episodes, so each kind
+    # trains as its preset evaluates it (e.g. corridor: {planner: {split_radius: 70}})
+    env_by_kind: dict[str, dict[str, Any]] = field(default_factory=dict)
 
-    def env_config(self, max_steps: int | None = None) -> Config:
-        data = {k: dict(v) if isinstance(v, dict) else v for k, v in self.env.items()}
+    def env_config(self, max_steps: int | None = None, kind: str | None = None) -> Config:
+        data = _merged(self.env, self.env_by_kind.get(kind, {}) if kind is not None else {})
         data.setdefault("sim", {})
         if max_steps is not None:
             data["sim"]["max_steps"] = max_steps
@@ -99,7 +103,17 @@ def load_train_config(path: str | Path | None, overrides: dict | None = None) ->
     data.update(overrides or {})
     try:
         cfg = from_dict(TrainConfig, data)
-        cfg.env_config()  # the nested simulator config is checked now, not an hour into training
+        # the nested simulator configs are checked now, not an hour into training
+        _check_planners(cfg, cfg.env_config())
+        for kind, section in cfg.env_by_kind.items():
+            if kind not in KINDS:
+                raise ConfigError(f"env_by_kind.{kind}: unknown map kind (expected one of: {', '.join(KINDS)})")
+            if not isinstance(section, dict):
+                raise ConfigError(f"env_by_kind.{kind}: expected a mapping, got {type(section).__name__}")
+            try:
+                _check_planners(cfg, cfg.env_config(kind=kind))
+            except ConfigError as exc:
+                raise ConfigError(f"env_by_kind.{kind}: {exc}") from None
     except ConfigError as exc:
         raise ConfigError(f"{path}: {exc}" if path else str(exc)) from None
     if cfg.workers is None:
@@ -110,3 +124,22 @@ def load_train_config(path: str | Path | None, overrides: dict | None = None) ->
     if not 1 <= lo <= hi:
         raise ConfigError(f"maps.robots: need [min, max] with 1 <= min <= max, got {cfg.maps.robots}")
     return cfg
+
+
+def _merged(base: dict, over: dict) -> dict:
+    """`base` with `over` merged in, mapping by mapping (copies; neither is changed)."""
+    out = {k: _merged(v, {}) if isinstance(v, dict) else v for k, v in base.items()}
+    for k, v in over.items():
+        out[k] = _merged(out[k], v) if isinstance(v, dict) and isinstance(out.get(k), dict) else (
+            _merged(v, {}) if isinstance(v, dict) else v)
+    return out
+
+
+def _check_planners(cfg: TrainConfig, env: Config) -> None:
+    """The knobs the students (ir2) and the teacher would be built with: a ConfigError naming a bad key."""
+    from ir2swarm.config import planner_params
+    from ir2swarm.planners import planner_defaults
+    from ir2swarm.planners.base import check_params
+
+    for name in {"ir2", cfg.bc.teacher} - {None, ""}:
+        check_params(name, planner_params(env, name), planner_defaults(name), prefix="env.planner")

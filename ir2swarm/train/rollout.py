@@ -46,7 +46,7 @@ class Rollouts:
         mode = spec["mode"]
         cfg = self.cfg
         teacher = cfg.bc.teacher if mode in ("dagger", "sac") and cfg.bc.teacher else None
-        env_cfg = cfg.env_config(spec.get("max_steps"))
+        env_cfg = cfg.env_config(spec.get("max_steps"), spec.get("kind"))
         env = SwarmEnv(env_cfg, cfg.reward, teacher=teacher, map_surplus=cfg.map_surplus, policy=self.policy)
         rng = np.random.default_rng(spec["seed"])
         preps = env.reset(load_episode_map(spec), int(spec["n_robots"]), int(spec["seed"]))

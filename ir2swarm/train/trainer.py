@@ -375,7 +375,7 @@ class Trainer:
 
         out = []
         for spec in validation_specs(self.cfg):
-            cfg = self.cfg.env_config(spec["max_steps"])
+            cfg = self.cfg.env_config(spec["max_steps"], spec.get("kind"))
             cfg.sim.n_robots = spec["n_robots"]
             r = run_episode(load_episode_map(spec), self.cfg.bc.teacher, cfg, spec["seed"])
             out.append(r)
