@@ -219,14 +219,22 @@ def read_yaml_mapping(path: str | Path) -> dict:
     return loaded or {}
 
 
+def merged(base: dict, over: dict) -> dict:
+    """`base` with `over` merged in, mapping by mapping (copies; neither is changed)."""
+    out = {k: merged(v, {}) if isinstance(v, dict) else v for k, v in base.items()}
+    for k, v in over.items():
+        if isinstance(v, dict):
+            out[k] = merged(out[k] if isinstance(out.get(k), dict) else {}, v)
+        else:
+            out[k] = v
+    return out
+
+
 def load_config(path: str | Path | None = None, overrides: dict | None = None) -> Config:
     """The paper preset, updated by a YAML file and then by `overrides` (same nesting)."""
-    data: dict = read_yaml_mapping(path) if path is not None else {}
-    for section, values in (overrides or {}).items():
-        if isinstance(values, dict) and isinstance(data.get(section), dict):
-            data[section] = {**data[section], **values}
-        else:
-            data[section] = values
+    # merged mapping by mapping: `--checkpoint` sets planners.ir2.checkpoint and keeps the
+    # preset's other planners.ir2 knobs
+    data = merged(read_yaml_mapping(path) if path is not None else {}, overrides or {})
     try:
         cfg = from_dict(Config, data)
         check_planners(cfg.planners)

@@ -38,6 +38,21 @@ def test_overrides_and_optional_values(tmp_path):
     assert cfg.comms.bandwidth_bytes_per_tick == 512 and cfg.sim.n_robots == 5
 
 
+def test_eval_checkpoint_flag_keeps_the_preset_s_other_ir2_knobs(tmp_path):
+    """`ir2swarm eval --config P --checkpoint F` once replaced P's whole planners section, so a
+    preset's planners.ir2 knobs (and every other planner's) silently fell back to defaults."""
+    import argparse
+
+    from ir2swarm.eval.cli import _overrides
+
+    path = tmp_path / "p.yaml"
+    path.write_text("planners:\n  ir2: {stay_with_utility: false}\n  preplanned: {budget: 150}\n")
+    args = argparse.Namespace(robots=None, max_steps=None, comms=None, comms_range=None, planner="ir2",
+                              episodes=None, seed=None, workers=None, maps=None, kind="hybrid", checkpoint="m.pt")
+    cfg = load_config(path, _overrides(args))
+    assert cfg.planners == {"ir2": {"stay_with_utility": False, "checkpoint": "m.pt"}, "preplanned": {"budget": 150}}
+
+
 def test_unreadable_and_invalid_yaml_are_config_errors(tmp_path):
     with pytest.raises(ConfigError, match="cannot read"):
         load_config(tmp_path / "missing.yaml")

@@ -11,7 +11,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Optional
 
-from ir2swarm.config import Config, ConfigError, from_dict, read_yaml_mapping
+from ir2swarm.config import Config, ConfigError, from_dict, merged, read_yaml_mapping
 from ir2swarm.maps.generate import KINDS
 from ir2swarm.train.reward import RewardConfig
 
@@ -91,7 +91,7 @@ class TrainConfig:
     env_by_kind: dict[str, dict[str, Any]] = field(default_factory=dict)
 
     def env_config(self, max_steps: int | None = None, kind: str | None = None) -> Config:
-        data = _merged(self.env, self.env_by_kind.get(kind, {}) if kind is not None else {})
+        data = merged(self.env, self.env_by_kind.get(kind, {}) if kind is not None else {})
         data.setdefault("sim", {})
         if max_steps is not None:
             data["sim"]["max_steps"] = max_steps
@@ -124,15 +124,6 @@ def load_train_config(path: str | Path | None, overrides: dict | None = None) ->
     if not 1 <= lo <= hi:
         raise ConfigError(f"maps.robots: need [min, max] with 1 <= min <= max, got {cfg.maps.robots}")
     return cfg
-
-
-def _merged(base: dict, over: dict) -> dict:
-    """`base` with `over` merged in, mapping by mapping (copies; neither is changed)."""
-    out = {k: _merged(v, {}) if isinstance(v, dict) else v for k, v in base.items()}
-    for k, v in over.items():
-        out[k] = _merged(out[k], v) if isinstance(v, dict) and isinstance(out.get(k), dict) else (
-            _merged(v, {}) if isinstance(v, dict) else v)
-    return out
 
 
 def _check_planners(cfg: TrainConfig, env: Config) -> None:
