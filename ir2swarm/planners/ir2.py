@@ -33,10 +33,12 @@ DEFAULTS = {
     "map_surplus": "model",  # "model": as the model was trained (its meta); "on" / "off" (the ablation)
     "sample": False,  # sample the action (training) instead of taking the most likely one
     # Whether the robot may stay on its node while a node of its graph still has utility. The
-    # paper's action set always holds the current node; but nothing changes for a lone robot that
-    # stays, so a greedy policy that stays once stays for good (a failure seen on hybrid maps), and
-    # its teachers never stay with utility left. False: slot 0 is masked then (in training too).
-    "stay_with_utility": True,
+    # paper's action set always holds the current node (True); but nothing changes for a lone
+    # robot that stays, so a greedy policy that stays once stays for good (seen on hybrid maps:
+    # a robot parked from step 140 to the end with 28 utility nodes in its graph), and its
+    # teachers never stay with utility left. False: slot 0 is masked then, at every decision and
+    # in training rollouts (first 30 hybrid maps, shipped session-8 model: S 93.3 -> 96.7 %).
+    "stay_with_utility": False,
 }
 
 
