@@ -267,6 +267,10 @@ class Agent:
         self.teammates = {k: TeammateRecord(starts[k].copy(), 0, 0, {}) for k in range(self.n) if k != self.id}
         self.log(f"{self.planner_name} planner, {self.n} robots, map {shape}"
                  + (f"; rejoining at tick {tick}" if self.rejoin else ""))
+        if self.rejoin:
+            # this tick's links went to the broker while we were lost, without us: it would never
+            # send us its `delivered`, and we would hold the world's tick for its whole timeout
+            self.radio_from_tick = tick + 1
 
     def refused_resync(self, j: int, err: str) -> None:
         self.log(f"robot {j} refused a resync: {err}")

@@ -106,8 +106,13 @@ class Run:
 def run_factory(tmp_path, setup):
     runs = []
 
-    def make(extra=()):
-        runs.append(Run(tmp_path, *setup, extra=extra))
+    def make(extra=(), runtime: str = ""):
+        """runtime: extra `runtime:` keys (YAML lines) for this run only."""
+        map_path, cfg = setup
+        if runtime:
+            cfg = tmp_path / "run.yaml"
+            cfg.write_text(setup[1].read_text() + "".join(f"  {line}\n" for line in runtime.splitlines()))
+        runs.append(Run(tmp_path, map_path, cfg, extra=extra))
         return runs[-1]
 
     yield make
@@ -126,7 +131,8 @@ def no_survivors(pids) -> None:
 
 @pytest.mark.slow
 def test_killed_robot_is_lost_within_a_second_and_rejoins(run_factory):
-    run = run_factory()
+    # paced ticks: the run (3 s unpaced) must outlast the rejoining agent's start (4 s on a busy machine)
+    run = run_factory(runtime="min_tick: 0.3")
     info = run.processes()  # every process is up
     # the rejoining agent starts while robot 1 lives: it waits for its predecessor's token to go
     log = run.dir / "rejoin.log"
@@ -138,6 +144,8 @@ def test_killed_robot_is_lost_within_a_second_and_rejoins(run_factory):
     run.extra.append(rejoin)
     while "still up; waiting" not in log.read_text():
         run.check_time()
+        if run.proc.poll() is not None:
+            pytest.fail(f"the run ended before the rejoining agent was up:\n{log.read_text()[-2000:]}")
         time.sleep(0.1)
     os.kill(run.pid("robot", 1), signal.SIGKILL)
     killed_at = time.time()
