@@ -14,9 +14,11 @@ from pathlib import Path
 
 import psutil
 import pytest
+import yaml
 import zenoh
 
 from ir2swarm import wire
+from ir2swarm.config import merged
 from ir2swarm.maps import generate
 from ir2swarm.maps.io import save_png
 from ir2swarm.runtime.session import Inbox, session_config
@@ -106,12 +108,12 @@ class Run:
 def run_factory(tmp_path, setup):
     runs = []
 
-    def make(extra=(), runtime: str = ""):
-        """runtime: extra `runtime:` keys (YAML lines) for this run only."""
+    def make(extra=(), runtime: dict | None = None):
+        """runtime: `runtime:` keys over the module's config, for this run only."""
         map_path, cfg = setup
         if runtime:
             cfg = tmp_path / "run.yaml"
-            cfg.write_text(setup[1].read_text() + "".join(f"  {line}\n" for line in runtime.splitlines()))
+            cfg.write_text(yaml.safe_dump(merged(yaml.safe_load(setup[1].read_text()), {"runtime": runtime})))
         runs.append(Run(tmp_path, map_path, cfg, extra=extra))
         return runs[-1]
 
@@ -132,7 +134,7 @@ def no_survivors(pids) -> None:
 @pytest.mark.slow
 def test_killed_robot_is_lost_within_a_second_and_rejoins(run_factory):
     # paced ticks: the run (3 s unpaced) must outlast the rejoining agent's start (4 s on a busy machine)
-    run = run_factory(runtime="min_tick: 0.3")
+    run = run_factory(runtime={"min_tick": 0.3})
     info = run.processes()  # every process is up
     # the rejoining agent starts while robot 1 lives: it waits for its predecessor's token to go
     log = run.dir / "rejoin.log"

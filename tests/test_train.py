@@ -158,7 +158,8 @@ def test_env_by_kind_sets_that_kind_s_episodes_only(tmp_path, monkeypatch):
 
     for text, match in [("env_by_kind: {maze: {}}\n", "env_by_kind.maze: unknown map kind"),
                         ("env_by_kind: {corridor: {planner: {split_radus: 1}}}\n", "env_by_kind.corridor: .*split_radus"),
-                        ("env_by_kind: {corridor: 3}\n", "env_by_kind.corridor: expected a mapping")]:
+                        ("env_by_kind: {corridor: 3}\n", "env_by_kind.corridor: expected a mapping"),
+                        ("env: {planners: {pursuitt: {}}}\n", "planners.pursuitt: unknown planner")]:
         p.write_text(text)
         with pytest.raises(ConfigError, match=match):
             load_train_config(p)

@@ -127,10 +127,12 @@ def load_train_config(path: str | Path | None, overrides: dict | None = None) ->
 
 
 def _check_planners(cfg: TrainConfig, env: Config) -> None:
-    """The knobs the students (ir2) and the teacher would be built with: a ConfigError naming a bad key."""
-    from ir2swarm.config import planner_params
+    """The `planners:` sections, and the knobs the students (ir2) and the teacher would be built
+    with: a ConfigError naming a bad key."""
+    from ir2swarm.config import check_planners, planner_params
     from ir2swarm.planners import planner_defaults
     from ir2swarm.planners.base import check_params
 
+    check_planners(env.planners)  # as load_config does for an eval config
     for name in {"ir2", cfg.bc.teacher} - {None, ""}:
         check_params(name, planner_params(env, name), planner_defaults(name), prefix="env.planner")
