@@ -290,3 +290,46 @@ def test_stay_is_masked_only_while_utility_is_left_and_only_when_asked(stay_with
     moved = max(env.sim.distances())
     assert idle_seen > 0
     assert (moved == 0) == stay_with_utility  # masked, the robots go on exploring
+
+
+def test_select_clones_the_best_candidate_episode_reproducibly(tmp_path):
+    from ir2swarm.train.rollout import Rollouts, episode_score
+
+    p = tmp_path / "t.yaml"
+    p.write_text("network: tiny\nbc: {teacher: nearest, select: [teacher, greedy, 'sample:1.0', 'sample:1.0']}\n")
+    cfg = load_train_config(p)
+    worker = Rollouts(dataclasses.asdict(cfg))
+    spec = {"mode": "select", "kind": "simple", "map_seed": 3, "seed": 3, "n_robots": 2, "max_steps": 12}
+    out = worker.run(spec)
+    m = out["metrics"]
+    scores = [episode_score({"success": s, "distance_max": d, "explored": [e]}) for s, d, e in
+              zip(m["candidates_success"], m["candidates_distance"], m["candidates_explored_min"])]
+    assert m["winner_index"] == max(range(4), key=lambda k: scores[k])
+    assert m["distance_max"] == m["candidates_distance"][m["winner_index"]]
+    # the winner's decisions come back as (observation, slot taken), every slot one the robot had
+    assert out["samples"] and all(bool(x.slot_mask[a]) for x, a in out["samples"])
+    # the two sampled candidates draw different actions (their own seeds), and a rerun repeats all
+    a, b = worker.play(spec, "sample:1.0", 2)[0], worker.play(spec, "sample:1.0", 3)[0]
+    assert [s for _, s in a] != [s for _, s in b]
+    again = worker.run(spec)
+    assert [s for _, s in again["samples"]] == [s for _, s in out["samples"]]
+    assert again["metrics"]["candidates_distance"] == m["candidates_distance"]
+    # the teacher candidate drives with the teacher's own slots
+    samples, _ = worker.play(spec, "teacher", 0)
+    assert len({s for _, s in samples}) > 1
+
+
+def test_select_order_and_bad_candidates(tmp_path):
+    from ir2swarm.train.rollout import episode_score
+
+    ok_short = episode_score({"success": True, "distance_max": 900.0, "explored": [100.0]})
+    ok_long = episode_score({"success": True, "distance_max": 1200.0, "explored": [100.0]})
+    failed_far = episode_score({"success": False, "distance_max": 300.0, "explored": [98.0, 60.0]})
+    failed_near = episode_score({"success": False, "distance_max": 300.0, "explored": [98.0, 90.0]})
+    assert ok_short > ok_long > failed_near > failed_far
+    p = tmp_path / "t.yaml"
+    for text, match in [("bc: {select: ['sample:0']}\n", "sample:0"), ("bc: {select: [samples]}\n", "samples"),
+                        ("bc: {teacher: '', select: [teacher]}\n", "needs bc.teacher")]:
+        p.write_text(text)
+        with pytest.raises(ConfigError, match=match):
+            load_train_config(p)

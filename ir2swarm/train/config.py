@@ -37,6 +37,9 @@ class BCConfig:
     batch: int = 64
     updates_per_episode: int = 40
     dataset: int = 60000  # most recent (observation, teacher slot) pairs kept
+    # Best-of-N episodes instead of DAgger (see ir2swarm.train.rollout, mode "select"): the
+    # candidates played on each map, e.g. [teacher, greedy, "sample:0.5"]; [] = DAgger
+    select: list[str] = field(default_factory=list)
 
 
 @dataclass
@@ -105,6 +108,9 @@ def load_train_config(path: str | Path | None, overrides: dict | None = None) ->
         cfg = from_dict(TrainConfig, data)
         # the nested simulator configs are checked now, not an hour into training
         _check_planners(cfg, cfg.env_config())
+        for how in cfg.bc.select:
+            if parse_candidate(how)[0] == "teacher" and not cfg.bc.teacher:
+                raise ConfigError("bc.select: a teacher candidate needs bc.teacher")
         for kind, section in cfg.env_by_kind.items():
             if kind not in KINDS:
                 raise ConfigError(f"env_by_kind.{kind}: unknown map kind (expected one of: {', '.join(KINDS)})")
@@ -124,6 +130,20 @@ def load_train_config(path: str | Path | None, overrides: dict | None = None) ->
     if not 1 <= lo <= hi:
         raise ConfigError(f"maps.robots: need [min, max] with 1 <= min <= max, got {cfg.maps.robots}")
     return cfg
+
+
+def parse_candidate(how: str) -> tuple[str, float]:
+    """"teacher" / "greedy" / "sample:T" -> (driver, temperature)."""
+    if how in ("teacher", "greedy"):
+        return how, 0.0
+    name, _, t = how.partition(":")
+    try:
+        temperature = float(t)
+    except ValueError:
+        temperature = -1.0
+    if name != "sample" or not temperature > 0:
+        raise ConfigError(f"bc.select: {how!r} is not teacher, greedy or sample:T with T > 0")
+    return "student", temperature
 
 
 def _check_planners(cfg: TrainConfig, env: Config) -> None:

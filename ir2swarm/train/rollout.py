@@ -7,6 +7,11 @@ calls it in-process (`workers: 0`, tests). Modes:
   sac     actions sampled from the policy; transitions (s, a, r, s', done) come back, with the
           teacher's slot where a teacher is configured (for an optional BC term)
   greedy  no learning data: the policy's greedy episode and its metrics (validation)
+  select  best of several episodes on the same map and starts (`bc.select`: the teacher driving,
+          the student greedy, the student sampled at a temperature); the winner (success first,
+          then the lowest D) comes back as (observation, slot taken) pairs, so cloning them
+          imitates the teacher where it did best and the student's own episode where that beat it
+          (expert iteration: the selection is a policy-improvement step the teacher alone is not)
 """
 
 from __future__ import annotations
@@ -18,7 +23,7 @@ import torch
 
 from ir2swarm.maps import generate, load_map
 from ir2swarm.policy import PolicyNet, collate, net_config
-from ir2swarm.train.config import TrainConfig
+from ir2swarm.train.config import TrainConfig, parse_candidate
 from ir2swarm.train.env import SwarmEnv
 
 
@@ -42,6 +47,8 @@ class Rollouts:
     def run(self, spec: dict, state: dict | None = None) -> dict:
         if state is not None:
             self.set_weights(state)
+        if spec["mode"] == "select":
+            return self.run_select(spec)
         t0 = time.perf_counter()
         mode = spec["mode"]
         cfg = self.cfg
@@ -100,3 +107,56 @@ class Rollouts:
                         "teacher_agreement": agree / decisions if teacher and decisions else None,
                         "wall_s": time.perf_counter() - t0, "map": spec.get("path") or f"{spec['kind']}-{spec['map_seed']}"})
         return {"spec": spec, "metrics": metrics, "samples": samples, "transitions": transitions}
+
+    # -- best-of-N episodes (expert iteration) ----------------------------------------------------
+    def run_select(self, spec: dict) -> dict:
+        t0 = time.perf_counter()
+        played = [self.play(spec, how, k) for k, how in enumerate(self.cfg.bc.select)]
+        scores = [episode_score(m) for _, m in played]
+        best = max(range(len(played)), key=lambda k: scores[k])
+        samples, metrics = played[best]
+        metrics = dict(metrics)
+        metrics.update({"winner": self.cfg.bc.select[best], "winner_index": best,
+                        "candidates_distance": [m["distance_max"] for _, m in played],
+                        "candidates_success": [m["success"] for _, m in played],
+                        "candidates_explored_min": [min(m["explored"]) for _, m in played],
+                        "wall_s": time.perf_counter() - t0})
+        return {"spec": spec, "metrics": metrics, "samples": samples, "transitions": []}
+
+    def play(self, spec: dict, how: str, index: int) -> tuple[list, dict]:
+        """One episode driven by `how` ("teacher", "greedy" or "sample:T"); returns the
+        (observation, slot taken) pairs of every robot's decisions and the episode's metrics."""
+        cfg = self.cfg
+        driver, temperature = parse_candidate(how)
+        env = SwarmEnv(cfg.env_config(spec.get("max_steps"), spec.get("kind")), cfg.reward,
+                       teacher=cfg.bc.teacher if driver == "teacher" else None, map_surplus=cfg.map_surplus,
+                       policy=self.policy)
+        rng = np.random.default_rng([int(spec["seed"]), index])
+        preps = env.reset(load_episode_map(spec), int(spec["n_robots"]), int(spec["seed"]))
+        samples = []
+        while True:
+            live = [i for i, p in enumerate(preps) if p is not None]
+            slots = [0] * env.n_robots
+            if driver == "teacher":
+                for i in live:
+                    slots[i] = env.labels[i]
+            elif live:
+                with torch.no_grad():
+                    logits = self.policy(collate([preps[i].inputs for i in live]))
+                    logits = torch.stack([env.students[i].allowed(row, preps[i]) for i, row in zip(live, logits)])
+                scores = logits.numpy().astype(np.float64)
+                if temperature > 0:  # Gumbel-max: a sample of softmax(logits / T) from the seeded rng
+                    scores = scores / temperature + rng.gumbel(size=scores.shape)
+                for i, a in zip(live, scores.argmax(-1).tolist()):
+                    slots[i] = int(a)
+            samples.extend((preps[i].inputs, slots[i]) for i in live)
+            res = env.step(slots, [driver == "teacher"] * env.n_robots)
+            if res.done or res.truncated:
+                break
+            preps = env.observe()
+        return samples, env.metrics()
+
+
+def episode_score(m: dict) -> tuple:
+    """Order of episodes for selection: success, then the least D; failures by their worst robot's map."""
+    return (bool(m["success"]), -m["distance_max"] if m["success"] else min(m["explored"]))
