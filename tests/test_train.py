@@ -306,6 +306,7 @@ def test_select_clones_the_best_candidate_episode_reproducibly(tmp_path):
               zip(m["candidates_success"], m["candidates_distance"], m["candidates_explored_min"])]
     assert m["winner_index"] == max(range(4), key=lambda k: scores[k])
     assert m["distance_max"] == m["candidates_distance"][m["winner_index"]]
+    assert m["map"] == "simple-3" and m["n_robots"] == 2 and np.isfinite(m["return"])
     # the winner's decisions come back as (observation, slot taken), every slot one the robot had
     assert out["samples"] and all(bool(x.slot_mask[a]) for x, a in out["samples"])
     # the two sampled candidates draw different actions (their own seeds), and a rerun repeats all
@@ -333,3 +334,16 @@ def test_select_order_and_bad_candidates(tmp_path):
         p.write_text(text)
         with pytest.raises(ConfigError, match=match):
             load_train_config(p)
+
+
+def test_a_select_phase_trains_and_logs_its_winners(tmp_path):
+    cfg = load_train_config(SMOKE, {"out": str(tmp_path / "run")})
+    cfg = dataclasses.replace(cfg, bc=dataclasses.replace(cfg.bc, select=["teacher", "greedy"]),
+                              sac=dataclasses.replace(cfg.sac, episodes=0))
+    trainer = Trainer(cfg, progress=False)
+    before = _params(trainer.policy)
+    trainer.run()
+    assert any(not torch.equal(before[k], trainer.policy.state_dict()[k]) for k in before)
+    rows = [r for r in csv.DictReader(open(tmp_path / "run" / "log.csv")) if r["phase"] == "bc"]
+    assert len(rows) == cfg.bc.episodes and all(r["winner"] in ("teacher", "greedy") for r in rows)
+    assert all(np.isfinite(float(r["bc_loss"])) for r in rows)

@@ -134,6 +134,7 @@ class Rollouts:
         rng = np.random.default_rng([int(spec["seed"]), index])
         preps = env.reset(load_episode_map(spec), int(spec["n_robots"]), int(spec["seed"]))
         samples = []
+        ret = np.zeros(env.n_robots)
         while True:
             live = [i for i, p in enumerate(preps) if p is not None]
             slots = [0] * env.n_robots
@@ -151,10 +152,15 @@ class Rollouts:
                     slots[i] = int(a)
             samples.extend((preps[i].inputs, slots[i]) for i in live)
             res = env.step(slots, [driver == "teacher"] * env.n_robots)
+            ret += res.rewards
             if res.done or res.truncated:
                 break
             preps = env.observe()
-        return samples, env.metrics()
+        metrics = env.metrics()
+        metrics.update({"return": float(ret.mean()), "decisions": len(samples), "n_robots": env.n_robots,
+                        "teacher_agreement": None,
+                        "map": spec.get("path") or f"{spec['kind']}-{spec['map_seed']}"})
+        return samples, metrics
 
 
 def episode_score(m: dict) -> tuple:
