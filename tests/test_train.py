@@ -347,3 +347,25 @@ def test_a_select_phase_trains_and_logs_its_winners(tmp_path):
     rows = [r for r in csv.DictReader(open(tmp_path / "run" / "log.csv")) if r["phase"] == "bc"]
     assert len(rows) == cfg.bc.episodes and all(r["winner"] in ("teacher", "greedy") for r in rows)
     assert all(np.isfinite(float(r["bc_loss"])) for r in rows)
+
+
+def test_sac_transitions_carry_the_no_idle_stay_mask(tmp_path):
+    from ir2swarm.policy import collate, masked_distribution
+    from ir2swarm.train.rollout import Rollouts
+    from ir2swarm.train.sac import SACLearner
+
+    p = tmp_path / "t.yaml"
+    p.write_text("network: tiny\nbc: {teacher: nearest}\nenv: {sim: {sensor_range: 20}}\n")
+    cfg = load_train_config(p)
+    worker = Rollouts(dataclasses.asdict(cfg))
+    worker.policy = StayPolicy()
+    out = worker.run({"mode": "sac", "kind": "simple", "map_seed": 3, "seed": 3, "n_robots": 2, "max_steps": 20})
+    tr = out["transitions"]
+    closed = [t for t in tr if not t["obs"].slot_mask[0]]
+    # the stay-loving policy was refused its stay while utility was left, and the learner sees why
+    assert closed and all(t["action"] != 0 and t["label"] != 0 for t in closed)
+    learner = SACLearner(PolicyNet(net_config("tiny")), cfg.sac, 30)
+    probs, _ = masked_distribution(learner.policy(collate([t["obs"] for t in closed])))
+    assert (probs[:, 0] == 0).all()
+    stats = learner.update(tr)
+    assert all(np.isfinite(v) for v in stats.values())

@@ -16,6 +16,7 @@ Like the baselines it grows the graph toward the frontier when no node sees any
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
@@ -114,6 +115,15 @@ class IR2Planner(GraphPlanner):
         if self.knobs["stay_with_utility"] or not stay_is_idle(prep.obs):
             return logits
         return logits.masked_fill(torch.arange(len(logits)) == 0, float("-inf"))
+
+    def action_input(self, prep: Prepared) -> GraphInput:
+        """prep.inputs with the slots `allowed` closes taken out of its slot mask, so a learner (SAC)
+        scores, samples and bootstraps over the action set the robot actually has."""
+        if self.knobs["stay_with_utility"] or not stay_is_idle(prep.obs):
+            return prep.inputs
+        mask = prep.inputs.slot_mask.copy()
+        mask[0] = False
+        return dataclasses.replace(prep.inputs, slot_mask=mask)
 
     def choose(self, prep: Prepared) -> int:
         """The action slot: greedy, or sampled with the `sample` knob."""

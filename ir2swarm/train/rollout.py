@@ -63,7 +63,9 @@ class Rollouts:
         ret = np.zeros(env.n_robots)
         agree = decisions = 0
         while True:
-            inputs = [p.inputs if p is not None else None for p in preps]
+            # SAC learns from the action set the robot has (no idle stays): the mask travels in the input
+            inputs = [None if p is None else s.action_input(p) if mode == "sac" else p.inputs
+                      for s, p in zip(env.students, preps)]
             live = [i for i, x in enumerate(inputs) if x is not None]
             slots = [0] * env.n_robots
             if live:
@@ -93,7 +95,8 @@ class Rollouts:
                     if pending[i] is not None:  # s' of the previous transition is this step's s
                         transitions.append(pending[i] | {"next": inputs[i]})
                     pending[i] = {"obs": inputs[i], "action": slots[i], "reward": float(res.rewards[i]),
-                                  "done": bool(res.done), "label": labels[i] if teacher else -1}
+                                  "done": bool(res.done),
+                                  "label": labels[i] if teacher and inputs[i].slot_mask[labels[i]] else -1}
             if end:
                 break
         if mode == "sac":
