@@ -369,3 +369,37 @@ def test_sac_transitions_carry_the_no_idle_stay_mask(tmp_path):
     assert (probs[:, 0] == 0).all()
     stats = learner.update(tr)
     assert all(np.isfinite(v) for v in stats.values())
+
+
+def test_select_improve_relabels_the_greedy_episode_and_adds_a_winning_sample(tmp_path):
+    from ir2swarm.train.rollout import Rollouts
+
+    p = tmp_path / "t.yaml"
+    p.write_text("network: tiny\nbc: {teacher: nearest, select_rule: improve, select: [teacher, greedy, 'sample:1.0']}\n")
+    torch.manual_seed(0)  # the untrained network's weights
+    worker = Rollouts(dataclasses.asdict(load_train_config(p)))
+    spec = {"mode": "select", "kind": "simple", "map_seed": 3, "seed": 3, "n_robots": 2, "max_steps": 12}
+    out = worker.run(spec)
+    m = out["metrics"]
+    dagger, greedy_m = worker.play(spec, "greedy", 1, labelled=True)
+    own, _ = worker.play(spec, "greedy", 1)
+    assert m["winner"] in ("teacher", "greedy")  # no sample won: the DAgger data only
+    assert [s for _, s in out["samples"]] == [s for _, s in dagger]
+    assert [s for _, s in dagger] != [s for _, s in own]  # the teacher's labels, not the student's moves
+    assert m["distance_max"] == greedy_m["distance_max"] and m["teacher_agreement"] is not None
+
+    # where the sampled episode is the best, its own moves are added to the DAgger data
+    play = worker.play
+    sampled, _ = play(spec, "sample:1.0", 2)
+
+    def sample_wins(spec, how, index, labelled=False):
+        samples, metrics = play(spec, how, index, labelled)
+        return samples, ({**metrics, "success": True, "distance_max": 1.0} if index == 2 else metrics)
+
+    worker.play = sample_wins
+    out = worker.run(spec)
+    assert out["metrics"]["winner"] == "sample:1.0"
+    assert [s for _, s in out["samples"]] == [s for _, s in dagger] + [s for _, s in sampled]
+    p.write_text("bc: {select_rule: improve, select: [teacher, 'sample:1.0']}\n")
+    with pytest.raises(ConfigError, match="needs a teacher and a greedy"):
+        load_train_config(p)

@@ -33,6 +33,7 @@ DEFAULTS = {
     "checkpoint": "",  # model file; "" = $IR2SWARM_MODEL or models/ir2.pt
     "map_surplus": "model",  # "model": as the model was trained (its meta); "on" / "off" (the ablation)
     "sample": False,  # sample the action (training) instead of taking the most likely one
+    "temperature": 1.0,  # of the sampled softmax (logits / temperature), with `sample`
     # Whether the robot may stay on its node while a node of its graph still has utility. The
     # paper's action set always holds the current node (True); but nothing changes for a lone
     # robot that stays, so a greedy policy that stays once stays for good (seen on hybrid maps:
@@ -62,6 +63,10 @@ class IR2Planner(GraphPlanner):
             from ir2swarm.config import ConfigError
 
             raise ConfigError(f"planner.map_surplus: expected model, on or off, got {self.knobs['map_surplus']!r}")
+        if not self.knobs["temperature"] > 0:
+            from ir2swarm.config import ConfigError
+
+            raise ConfigError(f"planner.temperature: must be > 0, got {self.knobs['temperature']!r}")
         self._policy = policy  # injected by training; else loaded lazily from the model file
         self.model_meta: dict = {}
         self.goal: tuple[int, int] | None = None  # shared as intent["heading"]: see heading()
@@ -130,7 +135,7 @@ class IR2Planner(GraphPlanner):
         with torch.no_grad():
             logits = self.allowed(self.policy(collate([prep.inputs]))[0], prep)
         if self.knobs["sample"]:
-            p = torch.softmax(logits, dim=-1).numpy().astype(np.float64)
+            p = torch.softmax(logits / self.knobs["temperature"], dim=-1).numpy().astype(np.float64)
             return int(self.rng.choice(len(p), p=p / p.sum()))
         return int(torch.argmax(logits))
 

@@ -40,6 +40,10 @@ class BCConfig:
     # Best-of-N episodes instead of DAgger (see ir2swarm.train.rollout, mode "select"): the
     # candidates played on each map, e.g. [teacher, greedy, "sample:0.5"]; [] = DAgger
     select: list[str] = field(default_factory=list)
+    # "best": clone the best candidate's episode (the teacher's own where it won: no relabelling);
+    # "improve": DAgger on the greedy candidate's episode (teacher labels), plus the moves of a
+    # sampled candidate that beat both the teacher and the greedy student (needs both candidates)
+    select_rule: str = "best"
 
 
 @dataclass
@@ -111,6 +115,10 @@ def load_train_config(path: str | Path | None, overrides: dict | None = None) ->
         for how in cfg.bc.select:
             if parse_candidate(how)[0] == "teacher" and not cfg.bc.teacher:
                 raise ConfigError("bc.select: a teacher candidate needs bc.teacher")
+        if cfg.bc.select_rule not in ("best", "improve"):
+            raise ConfigError(f"bc.select_rule: expected best or improve, got {cfg.bc.select_rule!r}")
+        if cfg.bc.select_rule == "improve" and not {"teacher", "greedy"} <= set(cfg.bc.select):
+            raise ConfigError("bc.select_rule improve: bc.select needs a teacher and a greedy candidate")
         for kind, section in cfg.env_by_kind.items():
             if kind not in KINDS:
                 raise ConfigError(f"env_by_kind.{kind}: unknown map kind (expected one of: {', '.join(KINDS)})")

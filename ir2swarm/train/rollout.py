@@ -114,29 +114,41 @@ class Rollouts:
     # -- best-of-N episodes (expert iteration) ----------------------------------------------------
     def run_select(self, spec: dict) -> dict:
         t0 = time.perf_counter()
-        played = [self.play(spec, how, k) for k, how in enumerate(self.cfg.bc.select)]
+        names = self.cfg.bc.select
+        improve = self.cfg.bc.select_rule == "improve"
+        played = [self.play(spec, how, k, labelled=improve and how == "greedy") for k, how in enumerate(names)]
         scores = [episode_score(m) for _, m in played]
         best = max(range(len(played)), key=lambda k: scores[k])
-        samples, metrics = played[best]
+        if improve:
+            # DAgger on the greedy episode, plus a sampled episode's own moves where it beat both
+            # the teacher and the greedy student on this map
+            greedy = names.index("greedy")
+            samples, metrics = played[greedy]
+            if parse_candidate(names[best])[0] == "student" and names[best] != "greedy":
+                samples = samples + played[best][0]
+        else:
+            samples, metrics = played[best]
         metrics = dict(metrics)
-        metrics.update({"winner": self.cfg.bc.select[best], "winner_index": best,
+        metrics.update({"winner": names[best], "winner_index": best,
                         "candidates_distance": [m["distance_max"] for _, m in played],
                         "candidates_success": [m["success"] for _, m in played],
                         "candidates_explored_min": [min(m["explored"]) for _, m in played],
                         "wall_s": time.perf_counter() - t0})
         return {"spec": spec, "metrics": metrics, "samples": samples, "transitions": []}
 
-    def play(self, spec: dict, how: str, index: int) -> tuple[list, dict]:
+    def play(self, spec: dict, how: str, index: int, labelled: bool = False) -> tuple[list, dict]:
         """One episode driven by `how` ("teacher", "greedy" or "sample:T"); returns the
-        (observation, slot taken) pairs of every robot's decisions and the episode's metrics."""
+        (observation, slot taken) pairs of every robot's decisions (`labelled`: the teacher's slot
+        instead, DAgger's relabelling) and the episode's metrics."""
         cfg = self.cfg
         driver, temperature = parse_candidate(how)
         env = SwarmEnv(cfg.env_config(spec.get("max_steps"), spec.get("kind")), cfg.reward,
-                       teacher=cfg.bc.teacher if driver == "teacher" else None, map_surplus=cfg.map_surplus,
+                       teacher=cfg.bc.teacher if driver == "teacher" or labelled else None, map_surplus=cfg.map_surplus,
                        policy=self.policy)
         rng = np.random.default_rng([int(spec["seed"]), index])
         preps = env.reset(load_episode_map(spec), int(spec["n_robots"]), int(spec["seed"]))
         samples = []
+        agree = 0
         ret = np.zeros(env.n_robots)
         while True:
             live = [i for i, p in enumerate(preps) if p is not None]
@@ -153,7 +165,9 @@ class Rollouts:
                     scores = scores / temperature + rng.gumbel(size=scores.shape)
                 for i, a in zip(live, scores.argmax(-1).tolist()):
                     slots[i] = int(a)
-            samples.extend((preps[i].inputs, slots[i]) for i in live)
+            taken = env.labels if labelled else slots
+            samples.extend((preps[i].inputs, taken[i]) for i in live)
+            agree += sum(int(slots[i] == env.labels[i]) for i in live) if labelled else 0
             res = env.step(slots, [driver == "teacher"] * env.n_robots)
             ret += res.rewards
             if res.done or res.truncated:
@@ -161,7 +175,7 @@ class Rollouts:
             preps = env.observe()
         metrics = env.metrics()
         metrics.update({"return": float(ret.mean()), "decisions": len(samples), "n_robots": env.n_robots,
-                        "teacher_agreement": None,
+                        "teacher_agreement": agree / len(samples) if labelled and samples else None,
                         "map": spec.get("path") or f"{spec['kind']}-{spec['map_seed']}"})
         return samples, metrics
 
