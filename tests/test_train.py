@@ -223,6 +223,25 @@ def test_greedy_ir2_planner_is_deterministic(tmp_path):
     assert max(a["distance"]) > 0  # it moved
 
 
+def test_sampled_ir2_planner_follows_its_temperature(tmp_path):
+    from ir2swarm.eval.episode import run_episode
+    from ir2swarm.policy import save_model
+
+    torch.manual_seed(0)
+    model = save_model(tmp_path / "m.pt", PolicyNet(net_config("tiny")))
+
+    def run(**knobs):
+        cfg = load_config(None, {"sim": {"n_robots": 2, "max_steps": 12, "sensor_range": 20},
+                                 "planner": {"checkpoint": str(model), **knobs}})
+        return run_episode(small_map(), "ir2", cfg, seed=5)["distance"]
+
+    greedy = run()
+    assert run(sample=True, temperature=1e-4) == greedy  # a cold softmax is the argmax
+    assert run(sample=True, temperature=1.0) != greedy
+    with pytest.raises(ConfigError, match="temperature"):
+        run(sample=True, temperature=0.0)
+
+
 def test_ctrl_c_checkpoints_and_stops(tmp_path):
     """SIGINT mid-run: the trainer finishes the update in progress, checkpoints and exits."""
     import os
