@@ -4,7 +4,7 @@
 # learns from its own better episode, so the policy can pass the teacher that DAgger caps it at.
 # Episodes as the paper presets evaluate them (4 robots, 196 steps, corridor at split_radius 70).
 # Result (session 10): stopped after 93 maps (34 min): validation S 1.0 / D 1353 -> 0.83 / 1838
-# (41 maps) -> 0.67 / 1688 (89 maps); the teacher won 51 % of maps and its episodes, cloned with
+# (41 maps) -> 0.67 / 1688 (89 maps); the teacher won 53 % of maps and its episodes, cloned with
 # no relabelling of the student's own states, pull the student off its DAgger footing. Successor:
 # configs/train-stage2l.yaml (select_rule: improve).
 stage: 2
