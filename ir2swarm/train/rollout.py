@@ -7,11 +7,12 @@ calls it in-process (`workers: 0`, tests). Modes:
   sac     actions sampled from the policy; transitions (s, a, r, s', done) come back, with the
           teacher's slot where a teacher is configured (for an optional BC term)
   greedy  no learning data: the policy's greedy episode and its metrics (validation)
-  select  best of several episodes on the same map and starts (`bc.select`: the teacher driving,
-          the student greedy, the student sampled at a temperature); the winner (success first,
-          then the lowest D) comes back as (observation, slot taken) pairs, so cloning them
-          imitates the teacher where it did best and the student's own episode where that beat it
-          (expert iteration: the selection is a policy-improvement step the teacher alone is not)
+  select  several episodes on the same map and starts (`bc.select`: the teacher driving, the
+          student greedy, the student sampled at a temperature), ranked by success, then the
+          least D. `select_rule: best` clones the best one's moves (the teacher's own where it
+          won); `improve` keeps DAgger on the greedy episode and adds a sampled episode's moves
+          where it beat both the teacher and the greedy student (expert iteration: selection is
+          a policy-improvement step that imitation of the teacher alone is not)
 """
 
 from __future__ import annotations
