@@ -81,6 +81,26 @@ def test_teacher_labels_point_along_the_teacher_s_move():
     assert steps > 3
 
 
+def test_a_labelled_student_moves_with_the_hop_limit_it_has_in_evaluation():
+    """In a DAgger env the student reads the teacher's graph; its moves must still be cut at
+    max_hop_spacings as in evaluation (they were once whole edges: its own graph stayed empty)."""
+    cfg = load_config(None, {"sim": {"max_steps": 25, "sensor_range": 20}, "planner": {"max_hop_spacings": 1.0}})
+    torch.manual_seed(0)
+    env = SwarmEnv(cfg, teacher="nearest", policy=PolicyNet(net_config("tiny")))
+    preps = env.reset(small_map(), 2, seed=3)
+    limit = 1.25 * env.students[0].max_hop + 1e-6  # HOP_SLACK: a leg this short is driven whole
+    hops = []
+    while True:
+        slots = [int(p.obs.neighbor_mask.nonzero()[0][-1]) if p is not None else 0 for p in preps]  # the last open slot
+        before = np.array(env.sim.distances())
+        res = env.step(slots)
+        hops.extend(np.array(env.sim.distances()) - before)
+        if res.done or res.truncated:
+            break
+        preps = env.observe()
+    assert max(hops) <= limit and max(hops) > 0.5 * limit
+
+
 def test_shared_heading_is_that_of_the_move_made_and_returns_as_own_goal():
     """Students read teammates' headings and their own previous one; in training these must be the
     headings of the moves actually made (teacher or student), as ir2 robots share them at eval."""

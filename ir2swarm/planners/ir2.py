@@ -98,6 +98,9 @@ class IR2Planner(GraphPlanner):
             if len(g) and not (g.utility > 0).any() and view.belief.frontier.any() and self.bridge_to_frontier(view):
                 g = self.graph.combined
         else:
+            # the teacher keeps the graph: move by it too (the hop split reads the graph's free
+            # cells and the frontier), or the student would drive whole edges, unlike in eval
+            self.graph, self._frontier = source.graph, source._frontier
             g = source.graph.combined
         if len(g) == 0:
             return None
