@@ -59,13 +59,11 @@ class IR2Planner(GraphPlanner):
         super().__init__(*args, **kwargs)
         self.knobs = check_params(self.name, self.params, DEFAULTS)
         self.obs_params = ObservationParams()
-        if self.knobs["map_surplus"] not in ("model", "on", "off"):
-            from ir2swarm.config import ConfigError
+        from ir2swarm.config import ConfigError
 
+        if self.knobs["map_surplus"] not in ("model", "on", "off"):
             raise ConfigError(f"planner.map_surplus: expected model, on or off, got {self.knobs['map_surplus']!r}")
         if not self.knobs["temperature"] > 0:
-            from ir2swarm.config import ConfigError
-
             raise ConfigError(f"planner.temperature: must be > 0, got {self.knobs['temperature']!r}")
         self._policy = policy  # injected by training; else loaded lazily from the model file
         self.model_meta: dict = {}

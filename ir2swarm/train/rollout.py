@@ -28,6 +28,10 @@ from ir2swarm.train.config import TrainConfig, parse_candidate
 from ir2swarm.train.env import SwarmEnv
 
 
+def map_name(spec: dict) -> str:
+    return spec.get("path") or f"{spec['kind']}-{spec['map_seed']}"
+
+
 def load_episode_map(spec: dict):
     return load_map(spec["path"]) if "path" in spec else generate(spec["kind"], int(spec["map_seed"]))
 
@@ -70,9 +74,7 @@ class Rollouts:
             live = [i for i, x in enumerate(inputs) if x is not None]
             slots = [0] * env.n_robots
             if live:
-                with torch.no_grad():
-                    logits = self.policy(collate([inputs[i] for i in live]))
-                    logits = torch.stack([env.students[i].allowed(row, preps[i]) for i, row in zip(live, logits)])
+                logits = self.allowed_logits(env, preps, live, [inputs[i] for i in live])
                 if mode == "sac":
                     picks = torch.distributions.Categorical(logits=logits).sample().tolist()
                 else:
@@ -109,8 +111,15 @@ class Rollouts:
         metrics = env.metrics()
         metrics.update({"return": float(ret.mean()), "decisions": decisions, "n_robots": env.n_robots,
                         "teacher_agreement": agree / decisions if teacher and decisions else None,
-                        "wall_s": time.perf_counter() - t0, "map": spec.get("path") or f"{spec['kind']}-{spec['map_seed']}"})
+                        "wall_s": time.perf_counter() - t0, "map": map_name(spec)})
         return {"spec": spec, "metrics": metrics, "samples": samples, "transitions": transitions}
+
+    def allowed_logits(self, env: SwarmEnv, preps: list, live: list[int], inputs: list) -> torch.Tensor:
+        """The policy's logits for the `live` robots, batched, with the slots each may not take
+        now closed (`IR2Planner.allowed`)."""
+        with torch.no_grad():
+            logits = self.policy(collate(inputs))
+            return torch.stack([env.students[i].allowed(row, preps[i]) for i, row in zip(live, logits)])
 
     # -- best-of-N episodes (expert iteration) ----------------------------------------------------
     def run_select(self, spec: dict) -> dict:
@@ -125,7 +134,7 @@ class Rollouts:
             # the teacher and the greedy student on this map
             greedy = names.index("greedy")
             samples, metrics = played[greedy]
-            if parse_candidate(names[best])[0] == "student" and names[best] != "greedy":
+            if parse_candidate(names[best])[0] == "student":
                 samples = samples + played[best][0]
         else:
             samples, metrics = played[best]
@@ -158,9 +167,7 @@ class Rollouts:
                 for i in live:
                     slots[i] = env.labels[i]
             elif live:
-                with torch.no_grad():
-                    logits = self.policy(collate([preps[i].inputs for i in live]))
-                    logits = torch.stack([env.students[i].allowed(row, preps[i]) for i, row in zip(live, logits)])
+                logits = self.allowed_logits(env, preps, live, [preps[i].inputs for i in live])
                 scores = logits.numpy().astype(np.float64)
                 if temperature > 0:  # Gumbel-max: a sample of softmax(logits / T) from the seeded rng
                     scores = scores / temperature + rng.gumbel(size=scores.shape)
@@ -177,7 +184,7 @@ class Rollouts:
         metrics = env.metrics()
         metrics.update({"return": float(ret.mean()), "decisions": len(samples), "n_robots": env.n_robots,
                         "teacher_agreement": agree / len(samples) if labelled and samples else None,
-                        "map": spec.get("path") or f"{spec['kind']}-{spec['map_seed']}"})
+                        "map": map_name(spec)})
         return samples, metrics
 
 
