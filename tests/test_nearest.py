@@ -102,3 +102,25 @@ def test_with_a_split_radius_moves_far_from_any_frontier_are_not_split():
     first_always = always.decide(view(b, pos)).target
     assert np.hypot(*(np.asarray(first_always) - pos)) <= always.max_hop * 1.25 + 1.0
     assert np.hypot(*(np.asarray(first_near) - pos)) > always.max_hop * 1.25 + 1.0  # whole edge
+
+
+def test_ir2_bridges_to_frontier_seen_only_from_a_merged_graph_part_it_cannot_reach():
+    """A teammate's global graph, merged in, holds the only nodes that see the frontier, with no
+    edge to our part. The ir2 planner must bridge (as the baselines do when no reachable node sees
+    frontier); bridging only when no node at all had utility left a robot shuttling between two
+    nodes to the end of an episode (session 11, corridor eval map 5)."""
+    from ir2swarm.planners.ir2 import IR2Planner
+
+    b = corridor_belief()
+    p = make_planner("ir2", 0, 2, b.shape, {"checkpoint": "unused", "map_surplus": "off"})
+    assert isinstance(p, IR2Planner)
+    here = (10, 13)
+    g = p.refresh(view(b, here))
+    assert not (g.utility > 0).any()  # (the case the planner always handled: nothing sees frontier)
+    p.receive(1, {"nodes": [[300, 13], [340, 13], [370, 13]], "edges": [[0, 1], [1, 2]]})
+    g = p.refresh(view(b, here, step=2))
+    assert (g.utility > 0).any() and not p.utility_in_reach(g, here)
+    prep = p.prepare(view(b, here, step=3))
+    assert p.utility_in_reach(prep.graph, here)
+    far = prep.graph.xy[prep.obs.neighbor_indices[prep.obs.neighbor_mask]]
+    assert far[:, 0].max() > 10  # the bridge gives the robot somewhere to go down the corridor

@@ -121,6 +121,16 @@ class GraphPlanner(Planner):
         if payload:
             self.graph.merge(np.asarray(payload["nodes"]), np.asarray(payload["edges"]))
 
+    def utility_in_reach(self, g: CombinedGraph, position) -> bool:
+        """Whether some node with utility is reachable on `g` from the robot's node. A merged map
+        can give nodes that see frontier in a part of the graph not linked to ours: the robot must
+        bridge to them (`bridge_to_frontier`) as when no node sees any."""
+        seen = np.flatnonzero(g.utility > 0)
+        if len(seen) == 0:
+            return False
+        dist, _ = g.dijkstra(g.nearest(position))
+        return bool(np.isfinite(dist[seen]).any())
+
     def bridge_to_frontier(self, view: RobotView) -> bool:
         """When the belief holds frontiers but no graph node sees one (typically a teammate's merged
         map revealed them far outside our local box, or pruning dropped the way there), grow the

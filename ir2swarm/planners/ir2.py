@@ -7,8 +7,10 @@ same hop-limited, collision-checked motion as every baseline (`max_hop_spacings`
 are fair. It decides every step: a robot stopped part-way along a long edge sees its nearest node
 as "current" and usually picks the node it was heading for.
 
-Like the baselines it grows the graph toward the frontier when no node sees any
-(`bridge_to_frontier`), so a policy is never left without a useful action.
+Like the baselines it grows the graph toward the frontier when no node it can reach sees any
+(`bridge_to_frontier`), so a policy is never left without a useful action. (Until session 11 it
+bridged only when no node at all saw frontier: a robot whose merged map held frontier nodes in a
+part of its graph not linked to its own shuttled between two nodes to the end of the episode.)
 
 `prepare` / `act` split a decision so a training rollout can batch the network over all robots
 (and a teacher can label the same observation).
@@ -93,7 +95,8 @@ class IR2Planner(GraphPlanner):
         keeper = source or self
         if source is None:
             g = self.refresh(view)
-            if len(g) and not (g.utility > 0).any() and view.belief.frontier.any() and self.bridge_to_frontier(view):
+            if (len(g) and view.belief.frontier.any() and not self.utility_in_reach(g, view.position)
+                    and self.bridge_to_frontier(view)):
                 g = self.graph.combined
         else:
             # the teacher keeps the graph: move by it too (the hop split reads the graph's free
