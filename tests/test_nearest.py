@@ -1,4 +1,6 @@
 import numpy as np
+import pytest
+import torch
 
 from ir2swarm.belief import Belief
 from ir2swarm.planners import make_planner
@@ -124,3 +126,34 @@ def test_ir2_bridges_to_frontier_seen_only_from_a_merged_graph_part_it_cannot_re
     assert p.utility_in_reach(prep.graph, here)
     far = prep.graph.xy[prep.obs.neighbor_indices[prep.obs.neighbor_mask]]
     assert far[:, 0].max() > 10  # the bridge gives the robot somewhere to go down the corridor
+
+
+@pytest.mark.parametrize("backtrack_unchanged", [False, True])
+def test_ir2_closes_the_way_back_only_while_its_map_is_unchanged(backtrack_unchanged):
+    """A memoryless greedy policy that picks B at A and A at B shuttles forever when nothing it
+    sees changes; `backtrack_unchanged: false` closes the slot back to where the robot last
+    decided until the map changes."""
+    b = corridor_belief()
+    p = make_planner("ir2", 0, 1, b.shape, {"checkpoint": "unused", "map_surplus": "off",
+                                            "backtrack_unchanged": backtrack_unchanged})
+    start = (10, 13)
+    prep = p.prepare(view(b, start))
+    slots = np.flatnonzero(prep.obs.neighbor_mask)
+    ahead = next(int(s) for s in slots if prep.graph.xy[prep.obs.neighbor_indices[s], 0] > 20)
+    here = p.act(view(b, start), prep, ahead).target
+    assert here is not None and here != start
+
+    prep = p.prepare(view(b, here, step=2))
+    back = prep.back_slot
+    assert back > 0
+    assert np.hypot(*(prep.graph.xy[prep.obs.neighbor_indices[back]] - start)) <= p.graph.params.node_spacing / 2
+    logits = p.allowed(torch.zeros(len(prep.obs.neighbor_mask)), prep)
+    open_now = prep.obs.neighbor_mask.copy()
+    assert torch.isinf(logits[back]).item() != backtrack_unchanged
+    open_now[[0, back]] = False  # (slot 0, the stay, is closed too while utility is left)
+    assert torch.isfinite(logits[torch.from_numpy(open_now)]).all()  # every other open slot stays open
+    closed_in_sac = ~p.action_input(prep).slot_mask[back]
+    assert closed_in_sac != backtrack_unchanged  # a learner sees the same action set
+
+    b.observe(np.array([13]), np.array([385]), np.zeros(1, bool))  # something new in the map
+    assert p.prepare(view(b, here, step=3)).back_slot == -1

@@ -43,6 +43,13 @@ DEFAULTS = {
     # teachers never stay with utility left. False: slot 0 is masked then, at every decision and
     # in training rollouts (first 30 hybrid maps, shipped session-8 model: S 93.3 -> 96.7 %).
     "stay_with_utility": False,
+    # Whether the robot may drive straight back to where it decided last while its map has not
+    # changed since. A greedy memoryless policy that picks B at A and A at B shuttles between the
+    # two as long as nothing it sees changes (session 11: hybrid robots pacing 5 cells for 10
+    # steps). False closes that slot then (the others stay open; new map opens it again). Shipped
+    # model, first 30 maps of eval seed 0: hybrid S 100 -> 96.7 %, D 1155 -> 1207; corridor S 70 ->
+    # 70 %, D 3404 -> 3368: the model was not trained with it, so it stays open by default.
+    "backtrack_unchanged": True,
 }
 
 
@@ -51,6 +58,8 @@ class Prepared:
     graph: CombinedGraph
     obs: Observation
     inputs: GraphInput
+    belief_version: int = -1  # of the belief this observation was built from
+    back_slot: int = -1  # the slot leading straight back, closed by `backtrack_unchanged` (-1: none)
 
 
 class IR2Planner(GraphPlanner):
@@ -70,6 +79,8 @@ class IR2Planner(GraphPlanner):
         self._policy = policy  # injected by training; else loaded lazily from the model file
         self.model_meta: dict = {}
         self.goal: tuple[int, int] | None = None  # shared as intent["heading"]: see heading()
+        # (cell, belief version) where the last decision was made: see `backtrack_unchanged`
+        self._last_decision: tuple[tuple[int, int], int] | None = None
 
     @property
     def policy(self):
@@ -107,7 +118,23 @@ class IR2Planner(GraphPlanner):
             return None
         goal = self.goal if own_goal is False else own_goal
         obs = keeper.observation(view, self.obs_params, map_surplus=self.map_surplus, own_goal=goal)
-        return Prepared(g, obs, from_observation(obs))
+        return Prepared(g, obs, from_observation(obs), view.belief.version, self.back_slot(g, obs, view))
+
+    def back_slot(self, g: CombinedGraph, obs: Observation, view: RobotView) -> int:
+        """The action slot whose node is where this robot made its previous decision (within half a
+        node spacing), if it has moved since and its map has not changed; else -1."""
+        if self._last_decision is None:
+            return -1
+        (x, y), version = self._last_decision
+        here = (int(view.position[0]), int(view.position[1]))
+        if version != view.belief.version or here == (x, y):
+            return -1
+        slots = np.flatnonzero(obs.neighbor_mask[1:]) + 1
+        if len(slots) == 0:
+            return -1
+        gap = np.hypot(*(g.xy[obs.neighbor_indices[slots]] - (x, y)).T)
+        best = int(np.argmin(gap))  # (a move cut part-way along an edge stops off the nodes)
+        return int(slots[best]) if gap[best] <= 0.5 * self.graph.params.node_spacing else -1
 
     def act(self, view: RobotView, prep: Prepared | None, slot: int) -> Decision:
         if prep is None:
@@ -115,23 +142,41 @@ class IR2Planner(GraphPlanner):
         node = int(prep.obs.neighbor_indices[slot])
         if node < 0:
             raise ValueError(f"slot {slot} is empty")
+        self._last_decision = ((int(view.position[0]), int(view.position[1])), prep.belief_version)
         self.goal = heading(prep.graph, prep.obs, node)
         return Decision(self.drive_to(view.position, self.waypoint(prep.graph, node)),
                         {"heading": list(self.goal) if self.goal is not None else None})
 
+    def closed_slots(self, prep: Prepared) -> list[int]:
+        """Open slots this robot may not take now: the idle stay (`stay_with_utility`) and the
+        unchanged-map way back (`backtrack_unchanged`), never every open slot."""
+        closed = []
+        if not self.knobs["stay_with_utility"] and stay_is_idle(prep.obs):
+            closed.append(0)
+        if not self.knobs["backtrack_unchanged"] and prep.back_slot >= 0:
+            closed.append(prep.back_slot)
+        n_open = int(prep.obs.neighbor_mask.sum())
+        if len(closed) >= n_open:  # keep a move: the way back before an idle stay
+            closed = [s for s in closed if s == 0][: n_open - 1]
+        return closed
+
     def allowed(self, logits: torch.Tensor, prep: Prepared) -> torch.Tensor:
-        """logits [K] with the slots this robot may not take now at -inf (`stay_with_utility`)."""
-        if self.knobs["stay_with_utility"] or not stay_is_idle(prep.obs):
+        """logits [K] with the slots this robot may not take now at -inf (`closed_slots`)."""
+        closed = self.closed_slots(prep)
+        if not closed:
             return logits
-        return logits.masked_fill(torch.arange(len(logits)) == 0, float("-inf"))
+        shut = torch.zeros(len(logits), dtype=torch.bool)
+        shut[closed] = True
+        return logits.masked_fill(shut, float("-inf"))
 
     def action_input(self, prep: Prepared) -> GraphInput:
         """prep.inputs with the slots `allowed` closes taken out of its slot mask, so a learner (SAC)
         scores, samples and bootstraps over the action set the robot actually has."""
-        if self.knobs["stay_with_utility"] or not stay_is_idle(prep.obs):
+        closed = self.closed_slots(prep)
+        if not closed:
             return prep.inputs
         mask = prep.inputs.slot_mask.copy()
-        mask[0] = False
+        mask[closed] = False
         return dataclasses.replace(prep.inputs, slot_mask=mask)
 
     def choose(self, prep: Prepared) -> int:
