@@ -128,32 +128,53 @@ def test_ir2_bridges_to_frontier_seen_only_from_a_merged_graph_part_it_cannot_re
     assert far[:, 0].max() > 10  # the bridge gives the robot somewhere to go down the corridor
 
 
-@pytest.mark.parametrize("backtrack_unchanged", [False, True])
-def test_ir2_closes_the_way_back_only_while_its_map_is_unchanged(backtrack_unchanged):
+@pytest.mark.parametrize("backtrack", ["open", "once", "closed"])
+def test_ir2_backtrack_knob_closes_the_way_back_only_while_the_map_is_unchanged(backtrack):
     """A memoryless greedy policy that picks B at A and A at B shuttles forever when nothing it
-    sees changes; `backtrack_unchanged: false` closes the slot back to where the robot last
-    decided until the map changes."""
+    sees changes. `backtrack`: "closed" shuts the slot back to the last decision's cell at once,
+    "once" only on the second round trip, "open" never; new map reopens it."""
     b = corridor_belief()
-    p = make_planner("ir2", 0, 1, b.shape, {"checkpoint": "unused", "map_surplus": "off",
-                                            "backtrack_unchanged": backtrack_unchanged})
+    p = make_planner("ir2", 0, 1, b.shape, {"checkpoint": "unused", "map_surplus": "off", "backtrack": backtrack})
+    near = p.graph.params.node_spacing / 2
+
+    def slot_at(prep, xy):
+        slots = np.flatnonzero(prep.obs.neighbor_mask[1:]) + 1
+        gap = np.hypot(*(prep.graph.xy[prep.obs.neighbor_indices[slots]] - xy).T)
+        return int(slots[np.argmin(gap)]) if gap.min() <= near else -1
+
     start = (10, 13)
     prep = p.prepare(view(b, start))
     slots = np.flatnonzero(prep.obs.neighbor_mask)
-    ahead = next(int(s) for s in slots if prep.graph.xy[prep.obs.neighbor_indices[s], 0] > 20)
-    here = p.act(view(b, start), prep, ahead).target
-    assert here is not None and here != start
+    xs = prep.graph.xy[prep.obs.neighbor_indices[slots], 0]
+    ahead = int(slots[np.argmin(np.where(xs > 10, xs, np.inf))])  # the next node down the corridor
+    a = p.act(view(b, start), prep, ahead).target
+    assert a is not None and a[0] > 10
 
-    prep = p.prepare(view(b, here, step=2))
-    back = prep.back_slot
+    prep = p.prepare(view(b, a, step=2))
+    back = slot_at(prep, start)
     assert back > 0
-    assert np.hypot(*(prep.graph.xy[prep.obs.neighbor_indices[back]] - start)) <= p.graph.params.node_spacing / 2
+    assert (back in p.closed_slots(prep)) == (backtrack == "closed")
+    again = p.act(view(b, a, step=2), prep, back).target  # back to the start, as a policy may
+    assert np.hypot(*(np.asarray(again) - start)) <= near
+
+    prep = p.prepare(view(b, again, step=3))  # a second round trip would begin
+    fwd = slot_at(prep, a)
+    assert fwd > 0
+    shut = backtrack != "open"
+    assert (fwd in p.closed_slots(prep)) == shut
     logits = p.allowed(torch.zeros(len(prep.obs.neighbor_mask)), prep)
-    open_now = prep.obs.neighbor_mask.copy()
-    assert torch.isinf(logits[back]).item() != backtrack_unchanged
-    open_now[[0, back]] = False  # (slot 0, the stay, is closed too while utility is left)
-    assert torch.isfinite(logits[torch.from_numpy(open_now)]).all()  # every other open slot stays open
-    closed_in_sac = ~p.action_input(prep).slot_mask[back]
-    assert closed_in_sac != backtrack_unchanged  # a learner sees the same action set
+    assert torch.isinf(logits[fwd]).item() == shut
+    others = prep.obs.neighbor_mask.copy()
+    others[[0, fwd]] = False  # (slot 0, the stay, is closed too while utility is left)
+    assert torch.isfinite(logits[torch.from_numpy(others)]).all()  # every other open slot stays open
+    assert (not p.action_input(prep).slot_mask[fwd]) == shut  # a learner sees the same action set
 
     b.observe(np.array([13]), np.array([385]), np.zeros(1, bool))  # something new in the map
-    assert p.prepare(view(b, here, step=3)).back_slot == -1
+    assert p.prepare(view(b, again, step=4)).back_slot == -1
+
+
+def test_ir2_backtrack_knob_rejects_unknown_values():
+    from ir2swarm.config import ConfigError
+
+    with pytest.raises(ConfigError, match="backtrack"):
+        make_planner("ir2", 0, 1, (30, 400), {"backtrack": "sometimes"})

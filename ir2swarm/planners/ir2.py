@@ -45,11 +45,12 @@ DEFAULTS = {
     "stay_with_utility": False,
     # Whether the robot may drive straight back to where it decided last while its map has not
     # changed since. A greedy memoryless policy that picks B at A and A at B shuttles between the
-    # two as long as nothing it sees changes (session 11: hybrid robots pacing 5 cells for 10
-    # steps). False closes that slot then (the others stay open; new map opens it again). Shipped
-    # model, first 30 maps of eval seed 0: hybrid S 100 -> 96.7 %, D 1155 -> 1207; corridor S 70 ->
-    # 70 %, D 3404 -> 3368: the model was not trained with it, so it stays open by default.
-    "backtrack_unchanged": True,
+    # two as long as nothing it sees changes (session 11: a hybrid robot pacing between two cells
+    # 15 apart for the last 73 steps of an episode). "open": always (the paper's action set);
+    # "once": the first return is free, a second round trip is closed (the way back to B stays
+    # shut at A); "closed": every return while the map is unchanged. New map opens it again; the
+    # other slots stay open. Measurements: models/README.md, "Session 11".
+    "backtrack": "open",
 }
 
 
@@ -59,7 +60,7 @@ class Prepared:
     obs: Observation
     inputs: GraphInput
     belief_version: int = -1  # of the belief this observation was built from
-    back_slot: int = -1  # the slot leading straight back, closed by `backtrack_unchanged` (-1: none)
+    back_slot: int = -1  # the slot leading straight back that `backtrack` closes now (-1: none)
 
 
 class IR2Planner(GraphPlanner):
@@ -74,13 +75,15 @@ class IR2Planner(GraphPlanner):
 
         if self.knobs["map_surplus"] not in ("model", "on", "off"):
             raise ConfigError(f"planner.map_surplus: expected model, on or off, got {self.knobs['map_surplus']!r}")
+        if self.knobs["backtrack"] not in ("open", "once", "closed"):
+            raise ConfigError(f"planner.backtrack: expected open, once or closed, got {self.knobs['backtrack']!r}")
         if not self.knobs["temperature"] > 0:
             raise ConfigError(f"planner.temperature: must be > 0, got {self.knobs['temperature']!r}")
         self._policy = policy  # injected by training; else loaded lazily from the model file
         self.model_meta: dict = {}
         self.goal: tuple[int, int] | None = None  # shared as intent["heading"]: see heading()
-        # (cell, belief version) where the last decision was made: see `backtrack_unchanged`
-        self._last_decision: tuple[tuple[int, int], int] | None = None
+        # (cell, belief version) of the last two decisions, oldest first: see `backtrack`
+        self._decisions: list[tuple[tuple[int, int], int]] = []
 
     @property
     def policy(self):
@@ -122,19 +125,28 @@ class IR2Planner(GraphPlanner):
 
     def back_slot(self, g: CombinedGraph, obs: Observation, view: RobotView) -> int:
         """The action slot whose node is where this robot made its previous decision (within half a
-        node spacing), if it has moved since and its map has not changed; else -1."""
-        if self._last_decision is None:
+        node spacing), when `backtrack` closes it now: the robot has moved since, its map has not
+        changed, and ("once") it stands where it decided two decisions ago. Else -1."""
+        mode = self.knobs["backtrack"]
+        if mode == "open" or not self._decisions:
             return -1
-        (x, y), version = self._last_decision
-        here = (int(view.position[0]), int(view.position[1]))
-        if version != view.belief.version or here == (x, y):
+        here = np.array([int(view.position[0]), int(view.position[1])])
+        near = 0.5 * self.graph.params.node_spacing
+        (last, version) = self._decisions[-1]
+        if version != view.belief.version or tuple(here) == last:
             return -1
+        if mode == "once":
+            if len(self._decisions) < 2:
+                return -1
+            before, version_before = self._decisions[0]
+            if version_before != view.belief.version or np.hypot(*(here - before)) > near:
+                return -1
         slots = np.flatnonzero(obs.neighbor_mask[1:]) + 1
         if len(slots) == 0:
             return -1
-        gap = np.hypot(*(g.xy[obs.neighbor_indices[slots]] - (x, y)).T)
+        gap = np.hypot(*(g.xy[obs.neighbor_indices[slots]] - last).T)
         best = int(np.argmin(gap))  # (a move cut part-way along an edge stops off the nodes)
-        return int(slots[best]) if gap[best] <= 0.5 * self.graph.params.node_spacing else -1
+        return int(slots[best]) if gap[best] <= near else -1
 
     def act(self, view: RobotView, prep: Prepared | None, slot: int) -> Decision:
         if prep is None:
@@ -142,18 +154,18 @@ class IR2Planner(GraphPlanner):
         node = int(prep.obs.neighbor_indices[slot])
         if node < 0:
             raise ValueError(f"slot {slot} is empty")
-        self._last_decision = ((int(view.position[0]), int(view.position[1])), prep.belief_version)
+        self._decisions = [*self._decisions[-1:], ((int(view.position[0]), int(view.position[1])), prep.belief_version)]
         self.goal = heading(prep.graph, prep.obs, node)
         return Decision(self.drive_to(view.position, self.waypoint(prep.graph, node)),
                         {"heading": list(self.goal) if self.goal is not None else None})
 
     def closed_slots(self, prep: Prepared) -> list[int]:
         """Open slots this robot may not take now: the idle stay (`stay_with_utility`) and the
-        unchanged-map way back (`backtrack_unchanged`), never every open slot."""
+        unchanged-map way back (`backtrack`), never every open slot."""
         closed = []
         if not self.knobs["stay_with_utility"] and stay_is_idle(prep.obs):
             closed.append(0)
-        if not self.knobs["backtrack_unchanged"] and prep.back_slot >= 0:
+        if prep.back_slot >= 0:
             closed.append(prep.back_slot)
         n_open = int(prep.obs.neighbor_mask.sum())
         if len(closed) >= n_open:  # keep a move: the way back before an idle stay
