@@ -49,8 +49,10 @@ DEFAULTS = {
     # 15 apart for the last 73 steps of an episode). "open": always (the paper's action set);
     # "once": the first return is free, a second round trip is closed (the way back to B stays
     # shut at A); "closed": every return while the map is unchanged. New map opens it again; the
-    # other slots stay open. Measurements: models/README.md, "Session 11".
-    "backtrack": "open",
+    # other slots stay open. First 30 maps of eval seed 0, stage-2n model at 50 min (S % / D):
+    # hybrid open 96.7 / 1176, once 100 / 1111, closed 100 / 1120; corridor open 100 / 3362, once
+    # 100 / 3294 (the session-8 model, trained before it, lost on hybrid with "closed").
+    "backtrack": "once",
 }
 
 
