@@ -178,3 +178,22 @@ def test_ir2_backtrack_knob_rejects_unknown_values():
 
     with pytest.raises(ConfigError, match="backtrack"):
         make_planner("ir2", 0, 1, (30, 400), {"backtrack": "sometimes"})
+
+
+@pytest.mark.parametrize("stay_when_owed", [True, False])
+def test_ir2_stay_is_closed_for_a_finished_robot_only_while_a_teammate_is_owed_map(stay_when_owed):
+    from ir2swarm.observation import FEATURES, Observation
+    from ir2swarm.planners.ir2 import Prepared
+
+    p = make_planner("ir2", 0, 2, (30, 400), {"checkpoint": "unused", "stay_when_owed": stay_when_owed})
+    n, k = 4, 6
+    feats = np.zeros((n, len(FEATURES)), np.float32)  # no utility anywhere: the map is done
+    nbr = np.array([0, 1, 2, -1, -1, -1])
+    obs = Observation(np.arange(n), np.zeros((n, 2), np.int64), feats, np.eye(n, dtype=bool), 0, nbr, nbr >= 0)
+    prep = Prepared(None, obs, None)
+    assert p.closed_slots(prep) == []  # nobody owed: staying is the robot's call
+    feats[[0, 2, 3], FEATURES.index("map_surplus")] = [0.1, 0.15, 0.2]  # a teammate behind, via node 2
+    assert p.closed_slots(prep) == ([] if stay_when_owed else [0])
+    lone = Observation(np.arange(n), np.zeros((n, 2), np.int64), feats, np.eye(n, dtype=bool), 0,
+                       np.array([0, -1, -1, -1, -1, -1]), np.array([True] + [False] * (k - 1)))
+    assert p.closed_slots(Prepared(None, lone, None)) == []  # nowhere to go: the stay stays open

@@ -43,6 +43,12 @@ DEFAULTS = {
     # teachers never stay with utility left. False: slot 0 is masked then, at every decision and
     # in training rollouts (first 30 hybrid maps, shipped session-8 model: S 93.3 -> 96.7 %).
     "stay_with_utility": False,
+    # Whether a robot with no utility left in its graph may stay while a teammate it knows of is
+    # owed map (the map-surplus feature > 0 somewhere: its map is behind by >= dM_min). Finished
+    # robots of the session-11 model stood still while one teammate explored what they knew: most
+    # of its failures (models/README.md, "Session 11"). False closes the stay then and leaves the
+    # move to the policy (the surplus feature marks the way). Inert without the surplus feature.
+    "stay_when_owed": True,
     # Whether the robot may drive straight back to where it decided last while its map has not
     # changed since. A greedy memoryless policy that picks B at A and A at B shuttles between the
     # two as long as nothing it sees changes (session 11: a hybrid robot pacing between two cells
@@ -162,10 +168,12 @@ class IR2Planner(GraphPlanner):
                         {"heading": list(self.goal) if self.goal is not None else None})
 
     def closed_slots(self, prep: Prepared) -> list[int]:
-        """Open slots this robot may not take now: the idle stay (`stay_with_utility`) and the
-        unchanged-map way back (`backtrack`), never every open slot."""
+        """Open slots this robot may not take now: the idle stay (`stay_with_utility`,
+        `stay_when_owed`) and the unchanged-map way back (`backtrack`), never every open slot."""
         closed = []
         if not self.knobs["stay_with_utility"] and stay_is_idle(prep.obs):
+            closed.append(0)
+        elif not self.knobs["stay_when_owed"] and stay_is_owed(prep.obs):
             closed.append(0)
         if prep.back_slot >= 0:
             closed.append(prep.back_slot)
@@ -221,6 +229,12 @@ def stay_is_idle(obs: Observation) -> bool:
     """Whether staying on the current node would idle: some node has utility left and the robot
     has somewhere else to go (slot 1 on)."""
     return bool(obs.neighbor_mask[1:].any() and (obs.features[:, FEATURES.index("utility")] > 0).any())
+
+
+def stay_is_owed(obs: Observation) -> bool:
+    """Whether staying would keep map from a teammate: the robot can move and the map-surplus
+    feature is positive somewhere (a known teammate's map is behind by at least dM_min)."""
+    return bool(obs.neighbor_mask[1:].any() and (obs.features[:, FEATURES.index("map_surplus")] > 0).any())
 
 
 def heading(g: CombinedGraph, obs: Observation, node: int) -> tuple[int, int] | None:
