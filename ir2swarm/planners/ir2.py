@@ -48,6 +48,9 @@ DEFAULTS = {
     # robots of the session-11 model stood still while one teammate explored what they knew: most
     # of its failures (models/README.md, "Session 11"). False closes the stay then and leaves the
     # move to the policy (the surplus feature marks the way). Inert without the surplus feature.
+    # Shipped model, 100 maps of eval seed 0 (S % / D): hybrid True 99 / 1225, False 97 / 1243;
+    # corridor True 93 / 3299, False 96 / 3312: the moves it forces rarely reach the teammate in
+    # time (the policy never learnt this state), so the stay stays open by default.
     "stay_when_owed": True,
     # Whether the robot may drive straight back to where it decided last while its map has not
     # changed since. A greedy memoryless policy that picks B at A and A at B shuttles between the
