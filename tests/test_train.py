@@ -12,7 +12,7 @@ import torch
 
 from ir2swarm.config import ConfigError, load_config
 from ir2swarm.maps import GroundTruth
-from ir2swarm.policy import PolicyNet, net_config
+from ir2swarm.policy import PolicyNet, load_model, net_config
 from ir2swarm.train.config import load_train_config
 from ir2swarm.train.env import SwarmEnv
 from ir2swarm.train.reward import RewardConfig, frontier_removed, pooled_frontier, step_rewards
@@ -190,7 +190,7 @@ def _params(module: torch.nn.Module) -> dict:
 
 
 def test_smoke_training_learns_checkpoints_and_resumes_identically(tmp_path):
-    cfg = load_train_config(SMOKE, {"out": str(tmp_path / "run")})
+    cfg = load_train_config(SMOKE, {"out": str(tmp_path / "run"), "validation": {"snapshots": True}})
     trainer = Trainer(cfg, progress=False)
     before = _params(trainer.policy)
     trainer.run()
@@ -201,6 +201,10 @@ def test_smoke_training_learns_checkpoints_and_resumes_identically(tmp_path):
     assert losses and all(np.isfinite(losses))
     assert {r["phase"] for r in rows} >= {"bc", "sac", "val"}
     assert (tmp_path / "run" / "curve.png").stat().st_size > 0
+    # the validation at the start kept the initial weights as a snapshot
+    snap, meta = load_model(tmp_path / "run" / "model-ep0.pt")
+    assert meta["episodes"] == 0
+    assert all(torch.equal(before[k], v) for k, v in snap.state_dict().items())
 
     resumed = Trainer(cfg, resume=True, progress=False)
     for k, v in _params(trainer.policy).items():

@@ -75,6 +75,9 @@ class ValidationConfig:
     robots: int = 4
     max_steps: int = 196
     every_minutes: float = 10.0
+    # keep the model of every validation as OUT/model-epN.pt (N = episodes trained), so a snapshot
+    # can be chosen afterwards on held-out maps: the validation set is too small to choose by
+    snapshots: bool = False
 
 
 @dataclass

@@ -395,6 +395,8 @@ class Trainer:
         self.log({"wall_s": round(self.wall(), 1), "stage": self.cfg.stage, "phase": "val", "episode": self.episode,
                   "updates": self.updates, **{k: round(v, 2) for k, v in self.last_val.items()},
                   "teacher_val_distance": round(ref, 2) if ref else None})
+        if self.cfg.validation.snapshots:
+            save_model(self.out / f"model-ep{self.episode}.pt", self.policy, self.model_meta())
 
     # -- output ----------------------------------------------------------------------------------
     def log(self, row: dict) -> None:
