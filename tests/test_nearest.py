@@ -197,3 +197,41 @@ def test_ir2_stay_is_closed_for_a_finished_robot_only_while_a_teammate_is_owed_m
     lone = Observation(np.arange(n), np.zeros((n, 2), np.int64), feats, np.eye(n, dtype=bool), 0,
                        np.array([0, -1, -1, -1, -1, -1]), np.array([True] + [False] * (k - 1)))
     assert p.closed_slots(Prepared(None, lone, None)) == []  # nowhere to go: the stay stays open
+
+
+def test_ir2_handover_takes_a_finished_robot_to_meet_an_owed_teammate_and_waits_there():
+    """`handover`: a robot whose map is complete goes to meet a teammate out of contact whose map is
+    behind: the first point of the teammate's predicted way (its cell, its shared goal, then the
+    frontier it shared) that it can reach first; there it waits for it, then tries the next point.
+    The policy decides whenever the rule does not apply."""
+    from ir2swarm.sim import TeammateRecord
+
+    b = corridor_belief(known_to=399)
+    b.observe(np.arange(9, 18), np.full(9, 399), np.ones(9, bool))  # closed at both ends: nothing to explore
+    assert not b.frontier.any()
+
+    def record(step, explored=0):  # k heard at x=390 (a dead end), it shared frontier at x=200
+        return TeammateRecord(np.array([390, 13]), step, explored, {"heading": None, "frontier": [[200, 13]]})
+
+    def prep_at(p, xy, step, rec, connected=()):
+        v = RobotView(0, 2, step, np.array(xy), b, {1: rec}, list(connected), distance=10.0 * step)
+        return p.prepare(v)
+
+    off = make_planner("ir2", 0, 2, b.shape, {"checkpoint": "unused", "map_surplus": "off"})
+    assert prep_at(off, (150, 13), 5, record(5)).handover_slot == -1  # off by default
+    p = make_planner("ir2", 0, 2, b.shape, {"checkpoint": "unused", "map_surplus": "off", "handover": True})
+    assert prep_at(p, (150, 13), 5, record(5), connected=[1]).handover_slot == -1  # linked: maps merged
+    assert prep_at(p, (150, 13), 5, record(5, explored=b.free_cells)).handover_slot == -1  # not behind
+
+    # k walks 390 -> 200 (19 steps at 10 cells a step); we reach x=200 in 5: meet it there, wait till 5 + 19 + 10
+    prep = prep_at(p, (150, 13), 5, record(5))
+    slot = prep.handover_slot
+    assert slot > 0 and prep.graph.xy[prep.obs.neighbor_indices[slot], 0] > 150  # toward x=200
+    assert sorted(p.closed_slots(prep) + [slot]) == list(np.flatnonzero(prep.obs.neighbor_mask))
+    prep = prep_at(p, (200, 13), 10, record(5))
+    assert prep.handover_slot == 0  # there first: wait for k
+    assert p._handed[1]["until"] == 5 + 19 + 10
+    prep = prep_at(p, (200, 13), 34, record(5))  # k never came: on toward where it was heard
+    assert prep.handover_slot > 0 and prep.graph.xy[prep.obs.neighbor_indices[prep.handover_slot], 0] > 200
+    prep = prep_at(p, (200, 13), 35, record(35))  # fresher news of k: plan afresh (x=200 again: wait)
+    assert prep.handover_slot == 0

@@ -28,6 +28,7 @@ from ir2swarm.graph import CombinedGraph
 from ir2swarm.observation import FEATURES, Observation, ObservationParams
 from ir2swarm.planners.base import Decision, RobotView, check_params
 from ir2swarm.planners.common import MOTION_DEFAULTS, GraphPlanner
+from ir2swarm.planners.pursuit import frontier_clusters, nearest_chain
 from ir2swarm.policy import GraphInput, collate, from_observation, load_model
 
 DEFAULTS = {
@@ -62,6 +63,15 @@ DEFAULTS = {
     # hybrid open 96.7 / 1176, once 100 / 1111, closed 100 / 1120; corridor open 100 / 3362, once
     # 100 / 3294 (the session-8 model, trained before it, lost on hybrid with "closed").
     "backtrack": "once",
+    # End-of-mission handover, a rule like the baselines' (pursuit: "a robot with nothing to explore
+    # pursues the nearest teammate whose map is behind its own"): a robot whose graph has no
+    # utility left drives toward the nearest teammate out of contact whose map is behind its own by
+    # at least dM_min: to its believed cell, then to the goal it shared (its heading); each point
+    # once per record of that teammate. The policy decides every other step. The learnt policy
+    # mostly stays in this state (its teacher's labels there are mostly "stay"), so a finished team
+    # stood while one robot re-explored what they knew: hybrid eval map 5 (seed 0), union of the
+    # maps complete at step 44, the episode 121 steps (pursuit 58).
+    "handover": False,
 }
 
 
@@ -72,6 +82,7 @@ class Prepared:
     inputs: GraphInput
     belief_version: int = -1  # of the belief this observation was built from
     back_slot: int = -1  # the slot leading straight back that `backtrack` closes now (-1: none)
+    handover_slot: int = -1  # the slot `handover` takes now (-1: the policy decides)
 
 
 class IR2Planner(GraphPlanner):
@@ -95,6 +106,8 @@ class IR2Planner(GraphPlanner):
         self.goal: tuple[int, int] | None = None  # shared as intent["heading"]: see heading()
         # (cell, belief version) of the last two decisions, oldest first: see `backtrack`
         self._decisions: list[tuple[tuple[int, int], int]] = []
+        # teammate -> (step of its record, handover points reached since): see `handover`
+        self._handed: dict[int, tuple[int, list[tuple[int, int]]]] = {}
 
     @property
     def policy(self):
@@ -132,7 +145,8 @@ class IR2Planner(GraphPlanner):
             return None
         goal = self.goal if own_goal is False else own_goal
         obs = keeper.observation(view, self.obs_params, map_surplus=self.map_surplus, own_goal=goal)
-        return Prepared(g, obs, from_observation(obs), view.belief.version, self.back_slot(g, obs, view))
+        return Prepared(g, obs, from_observation(obs), view.belief.version, self.back_slot(g, obs, view),
+                        self.handover_slot(g, obs, view))
 
     def back_slot(self, g: CombinedGraph, obs: Observation, view: RobotView) -> int:
         """The action slot whose node is where this robot made its previous decision (within half a
@@ -159,6 +173,57 @@ class IR2Planner(GraphPlanner):
         best = int(np.argmin(gap))  # (a move cut part-way along an edge stops off the nodes)
         return int(slots[best]) if gap[best] <= near else -1
 
+    def handover_slot(self, g: CombinedGraph, obs: Observation, view: RobotView) -> int:
+        """The slot toward the teammate to hand the map to (`handover`; 0 while waiting for it),
+        or -1: off, utility left in the graph, nobody owed, or nowhere left to look."""
+        if not self.knobs["handover"] or not obs.neighbor_mask[1:].any():
+            return -1
+        if (obs.features[:, FEATURES.index("utility")] > 0).any():
+            return -1
+        p = self.obs_params
+        h, w = view.belief.grid.shape
+        min_delta = p.surplus_min_delta if p.surplus_min_delta is not None else 0.01 * h * w
+        cur = int(obs.current_index)
+        d_me, _ = g.dijkstra(cur)
+        reach = np.isfinite(d_me)
+        near = 0.5 * self.graph.params.node_spacing
+        speed = view.distance / view.step if view.step > 0 and view.distance > 0 else 10.0  # cells per step
+
+        def node_near(xy) -> int:  # the reachable node nearest the point
+            return int(np.argmin(np.where(reach, np.hypot(*(g.xy - np.asarray(xy)).T), np.inf)))
+
+        best: tuple[float, int] | None = None  # (path length, node); node == cur: wait here
+        for k in sorted(self.believed):
+            rec = self.believed[k]
+            if k in view.connected or view.belief.free_cells - rec.explored_cells < min_delta:
+                continue
+            s = self._handed.get(k)
+            if s is None or s["step"] != rec.step:  # fresher news of k: plan afresh
+                s = self._handed[k] = {"step": rec.step, "tried": [], "point": None, "until": 0}
+            for _ in range(4):
+                if s["point"] is None:
+                    s["point"], s["until"] = meeting_point(rec, view.step, s["tried"], near, speed, d_me, node_near)
+                    if s["point"] is None:
+                        break
+                node = node_near(s["point"])
+                if node != cur:
+                    break
+                if view.step < s["until"]:
+                    break  # there before k: wait for it
+                s["tried"].append(s["point"])  # k did not come: the next point of its way
+                s["point"] = None
+            if s["point"] is not None and (best is None or d_me[node] < best[0]):
+                best = (float(d_me[node]), node)
+        if best is None:
+            return -1
+        if best[1] == cur:
+            return 0
+        d_goal, _ = g.dijkstra(best[1])
+        slots = np.flatnonzero(obs.neighbor_mask[1:]) + 1
+        nodes = obs.neighbor_indices[slots]
+        cost = np.hypot(*(g.xy[nodes] - g.xy[cur]).T) + d_goal[nodes]
+        return int(slots[int(np.argmin(cost))]) if np.isfinite(cost).any() else -1
+
     def act(self, view: RobotView, prep: Prepared | None, slot: int) -> Decision:
         if prep is None:
             return Decision(None)
@@ -167,12 +232,17 @@ class IR2Planner(GraphPlanner):
             raise ValueError(f"slot {slot} is empty")
         self._decisions = [*self._decisions[-1:], ((int(view.position[0]), int(view.position[1])), prep.belief_version)]
         self.goal = heading(prep.graph, prep.obs, node)
-        return Decision(self.drive_to(view.position, self.waypoint(prep.graph, node)),
-                        {"heading": list(self.goal) if self.goal is not None else None})
+        intent = {"heading": list(self.goal) if self.goal is not None else None}
+        if self.knobs["handover"]:
+            intent["frontier"] = shared_frontier(view)
+        return Decision(self.drive_to(view.position, self.waypoint(prep.graph, node)), intent)
 
     def closed_slots(self, prep: Prepared) -> list[int]:
-        """Open slots this robot may not take now: the idle stay (`stay_with_utility`,
-        `stay_when_owed`) and the unchanged-map way back (`backtrack`), never every open slot."""
+        """Open slots this robot may not take now: every slot but the handover's (`handover`), or
+        the idle stay (`stay_with_utility`, `stay_when_owed`) and the unchanged-map way back
+        (`backtrack`); never every open slot."""
+        if prep.handover_slot >= 0:
+            return [int(s) for s in np.flatnonzero(prep.obs.neighbor_mask) if s != prep.handover_slot]
         closed = []
         if not self.knobs["stay_with_utility"] and stay_is_idle(prep.obs):
             closed.append(0)
@@ -226,6 +296,44 @@ class IR2Planner(GraphPlanner):
         self.route = [node_xy]
         self._cap_hop(here)
         return self.route[0]
+
+
+HANDOVER_WAIT = 10  # steps a robot waits at a meeting point past the teammate's expected arrival
+
+
+def meeting_point(rec, now: int, tried: list, near: float, speed: float, d_me: np.ndarray, node_near):
+    """Where to meet teammate k (its record `rec`) to hand it our map, and the step to wait there
+    until: k is predicted to walk from where it was heard, by the goal it shared, through the
+    frontier it shared (nearest first; it must see all of it to finish), at our own speed. The
+    first point we reach before k, else the one where we both can be soonest. (None, 0) once every
+    point has been tried since this record."""
+    intent = rec.intent or {}
+    lead = [xy for xy in (rec.position, intent.get("heading")) if xy is not None]
+    if not lead:
+        return None, 0
+    front = np.asarray(intent.get("frontier") or [], float).reshape(-1, 2)
+    chain = [np.asarray(xy, float)[:2] for xy in lead]
+    chain += [front[i] for i in nearest_chain(chain[-1], front, len(front))]
+    cum = np.concatenate([[0.0], np.cumsum([np.hypot(*(b - a)) for a, b in zip(chain, chain[1:])])])
+    t_k = cum / speed - (now - rec.step)  # steps from now until k is there
+    t_me = np.array([d_me[node_near(xy)] for xy in chain]) / speed
+    fresh = np.array([not any(np.hypot(*(xy - np.asarray(t))) <= near for t in tried) for xy in chain])
+    ok = fresh & np.isfinite(t_me)
+    if not ok.any():
+        return None, 0
+    early = ok & (t_me <= t_k)
+    j = int(np.flatnonzero(early)[0]) if early.any() else int(np.flatnonzero(ok)[np.argmin(np.maximum(t_me, t_k)[ok])])
+    return (int(chain[j][0]), int(chain[j][1])), now + int(np.ceil(max(t_me[j], t_k[j]))) + HANDOVER_WAIT
+
+
+def shared_frontier(view: RobotView, block: int = 40, min_cells: int = 3, most: int = 24) -> list[list[int]]:
+    """The robot's frontier as cluster points (pursuit's clusters), nearest first: teammates
+    that finish before it look for it there (`handover`)."""
+    reps, _ = frontier_clusters(view.belief.frontier, block, min_cells)
+    if len(reps) == 0:
+        return []
+    order = np.argsort(np.hypot(*(reps - np.asarray(view.position[:2])).T), kind="stable")[:most]
+    return [[int(reps[i, 0]), int(reps[i, 1])] for i in order]
 
 
 def stay_is_idle(obs: Observation) -> bool:
