@@ -217,8 +217,8 @@ def test_ir2_handover_takes_a_finished_robot_to_meet_an_owed_teammate_and_waits_
         v = RobotView(0, 2, step, np.array(xy), b, {1: rec}, list(connected), distance=10.0 * step)
         return p.prepare(v)
 
-    off = make_planner("ir2", 0, 2, b.shape, {"checkpoint": "unused", "map_surplus": "off"})
-    assert prep_at(off, (150, 13), 5, record(5)).handover_slot == -1  # off by default
+    off = make_planner("ir2", 0, 2, b.shape, {"checkpoint": "unused", "map_surplus": "off", "handover": False})
+    assert prep_at(off, (150, 13), 5, record(5)).handover_slot == -1
     p = make_planner("ir2", 0, 2, b.shape, {"checkpoint": "unused", "map_surplus": "off", "handover": True})
     assert prep_at(p, (150, 13), 5, record(5), connected=[1]).handover_slot == -1  # linked: maps merged
     assert prep_at(p, (150, 13), 5, record(5, explored=b.free_cells)).handover_slot == -1  # not behind

@@ -65,13 +65,16 @@ DEFAULTS = {
     "backtrack": "once",
     # End-of-mission handover, a rule like the baselines' (pursuit: "a robot with nothing to explore
     # pursues the nearest teammate whose map is behind its own"): a robot whose graph has no
-    # utility left drives toward the nearest teammate out of contact whose map is behind its own by
-    # at least dM_min: to its believed cell, then to the goal it shared (its heading); each point
-    # once per record of that teammate. The policy decides every other step. The learnt policy
-    # mostly stays in this state (its teacher's labels there are mostly "stay"), so a finished team
-    # stood while one robot re-explored what they knew: hybrid eval map 5 (seed 0), union of the
-    # maps complete at step 44, the episode 121 steps (pursuit 58).
-    "handover": False,
+    # utility left goes to meet the nearest teammate out of contact whose map is behind its own by
+    # at least dM_min, along that teammate's predicted way (where it was heard, the goal it shared,
+    # then the frontier it shared, nearest first), at the first point it can reach before the
+    # teammate, and waits there (`meeting_point`). The policy decides every other step. The learnt
+    # policy mostly stays in this state (its teacher's labels there are mostly "stay": 68 of 108 in
+    # ten DAgger episodes), so a finished team stood while one robot re-explored what they knew:
+    # hybrid eval map 5 (seed 0), union of the maps complete at step 44, the episode 121 steps
+    # (pursuit 58; 86 with the rule). Chosen on eval seed 1 (30 maps, shipped model, S % / D):
+    # hybrid off 96.7 / 1340, on 100 / 1334; corridor off 93.3 / 3300, on 96.7 / 3303.
+    "handover": True,
 }
 
 
