@@ -446,3 +446,21 @@ def test_select_improve_relabels_the_greedy_episode_and_adds_a_winning_sample(tm
     p.write_text("bc: {select_rule: improve, select: [teacher, 'sample:1.0']}\n")
     with pytest.raises(ConfigError, match="needs a teacher and a greedy"):
         load_train_config(p)
+
+
+def test_dagger_clones_only_the_decisions_the_network_makes(tmp_path, monkeypatch):
+    """Where a planner rule takes the move (`handover`), the teacher's label must not be cloned:
+    the network never decides there (and pursuit's labels there are mostly "stay")."""
+    from ir2swarm.planners.ir2 import IR2Planner
+    from ir2swarm.train.rollout import Rollouts
+
+    p = tmp_path / "t.yaml"
+    p.write_text("network: tiny\nbc: {teacher: nearest}\nenv: {sim: {sensor_range: 20}}\n")
+    worker = Rollouts(dataclasses.asdict(load_train_config(p)))
+    spec = {"mode": "dagger", "kind": "simple", "map_seed": 3, "seed": 3, "n_robots": 2, "max_steps": 8}
+    free = worker.run(spec)
+    assert len(free["samples"]) == free["metrics"]["decisions"] > 0
+    # robot 1 handed over by the rule at every step (it stays: slot 0), robot 0 by the network
+    monkeypatch.setattr(IR2Planner, "handover_slot", lambda self, g, obs, view: 0 if self.robot_id == 1 else -1)
+    ruled = worker.run(spec)
+    assert 2 * len(ruled["samples"]) == ruled["metrics"]["decisions"] > 0

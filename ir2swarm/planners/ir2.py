@@ -11,6 +11,10 @@ Like the baselines it grows the graph toward the frontier when no node it can re
 (`bridge_to_frontier`), so a policy is never left without a useful action. (Until session 11 it
 bridged only when no node at all saw frontier: a robot whose merged map held frontier nodes in a
 part of its graph not linked to its own shuttled between two nodes to the end of the episode.)
+And like them it hands its map over at the end of the mission (`handover`): a robot with nothing
+left to explore goes to meet a teammate out of contact whose map is behind; the network decides
+every step the rule does not. Rules and network share one action set: a rule closes slots
+(`closed_slots`), so training rollouts, SAC and inference all see what the robot may do.
 
 `prepare` / `act` split a decision so a training rollout can batch the network over all robots
 (and a teacher can label the same observation).

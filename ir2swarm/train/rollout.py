@@ -84,7 +84,7 @@ class Rollouts:
             labels = list(env.labels)  # this observation's teacher slots (observe() below replaces them)
             use_teacher = [bool(teacher) and mode == "dagger" and rng.random() < beta for _ in range(env.n_robots)]
             for i in live:
-                if teacher:
+                if teacher and policy_decides(preps[i]):
                     samples.append((inputs[i], labels[i]))
                     agree += int(slots[i] == labels[i])
                 decisions += 1
@@ -174,7 +174,7 @@ class Rollouts:
                 for i, a in zip(live, scores.argmax(-1).tolist()):
                     slots[i] = int(a)
             taken = env.labels if labelled else slots
-            samples.extend((preps[i].inputs, taken[i]) for i in live)
+            samples.extend((preps[i].inputs, taken[i]) for i in live if policy_decides(preps[i]))
             agree += sum(int(slots[i] == env.labels[i]) for i in live) if labelled else 0
             res = env.step(slots, [driver == "teacher"] * env.n_robots)
             ret += res.rewards
@@ -186,6 +186,13 @@ class Rollouts:
                         "teacher_agreement": agree / len(samples) if labelled and samples else None,
                         "map": map_name(spec)})
         return samples, metrics
+
+
+def policy_decides(prep) -> bool:
+    """Whether the network makes this decision: not where a planner rule takes the robot's move
+    (`handover`). Cloning those states would only teach the teacher's choice where the network
+    never chooses (pursuit's labels there are mostly "stay")."""
+    return prep.handover_slot < 0
 
 
 def episode_score(m: dict) -> tuple:
