@@ -170,34 +170,7 @@ def test_ir2_backtrack_knob_closes_the_way_back_only_while_the_map_is_unchanged(
     assert (not p.action_input(prep).slot_mask[fwd]) == shut  # a learner sees the same action set
 
     b.observe(np.array([13]), np.array([385]), np.zeros(1, bool))  # something new in the map
-    assert p.prepare(view(b, again, step=4)).back_slots == ()
-
-
-def test_ir2_backtrack_once_closes_every_cell_of_a_loop_while_the_map_is_unchanged():
-    """A loop of any length (session 12: a corridor robot circling three cells for 25 steps, its
-    map unchanged): back on a cell it decided at, the robot may not head for any cell of the loop;
-    the rest of its action set stays open."""
-    b = corridor_belief()
-    p = make_planner("ir2", 0, 1, b.shape, {"checkpoint": "unused", "map_surplus": "off", "backtrack": "once"})
-
-    def go(xy, step, to_x):  # act toward the open slot whose node is nearest x = to_x
-        prep = p.prepare(view(b, xy, step=step))
-        slots = np.flatnonzero(prep.obs.neighbor_mask[1:]) + 1
-        xs = prep.graph.xy[prep.obs.neighbor_indices[slots], 0]
-        return p.act(view(b, xy, step=step), prep, int(slots[np.argmin(abs(xs - to_x))])).target, prep
-
-    b_, _ = go((10, 13), 1, 30)
-    c_, prep = go(b_, 2, 50)
-    assert prep.back_slots == ()  # no loop yet
-    again, prep = go(c_, 3, b_[0])
-    assert prep.back_slots == ()  # the first return is free
-    prep = p.prepare(view(b, again, step=4))  # back on a cell of the loop
-    slots = np.flatnonzero(prep.obs.neighbor_mask[1:]) + 1
-    xy = prep.graph.xy[prep.obs.neighbor_indices[slots]]
-    on_loop = [int(s) for s, q in zip(slots, xy) if min(np.hypot(*(q - c)) for c in ((10, 13), b_, c_)) <= 4]
-    assert any(abs(q[0] - c_[0]) <= 4 for q in xy)  # (the way to c is in the action set)
-    assert sorted(prep.back_slots) == sorted(on_loop) and on_loop
-    assert set(slots) - set(prep.back_slots)  # somewhere new stays open
+    assert p.prepare(view(b, again, step=4)).back_slot == -1
 
 
 def test_ir2_backtrack_knob_rejects_unknown_values():

@@ -88,7 +88,7 @@ class Prepared:
     obs: Observation
     inputs: GraphInput
     belief_version: int = -1  # of the belief this observation was built from
-    back_slots: tuple[int, ...] = ()  # slots leading back into a loop that `backtrack` closes now
+    back_slot: int = -1  # the slot leading straight back that `backtrack` closes now (-1: none)
     handover_slot: int = -1  # the slot `handover` takes now (-1: the policy decides)
 
 
@@ -111,8 +111,8 @@ class IR2Planner(GraphPlanner):
         self._policy = policy  # injected by training; else loaded lazily from the model file
         self.model_meta: dict = {}
         self.goal: tuple[int, int] | None = None  # shared as intent["heading"]: see heading()
-        # (belief version, cells of the decisions made since the map last changed): see `backtrack`
-        self._since_change: tuple[int, list[tuple[int, int]]] = (-1, [])
+        # (cell, belief version) of the last two decisions, oldest first: see `backtrack`
+        self._decisions: list[tuple[tuple[int, int], int]] = []
         # teammate -> (step of its record, handover points reached since): see `handover`
         self._handed: dict[int, tuple[int, list[tuple[int, int]]]] = {}
 
@@ -152,32 +152,33 @@ class IR2Planner(GraphPlanner):
             return None
         goal = self.goal if own_goal is False else own_goal
         obs = keeper.observation(view, self.obs_params, map_surplus=self.map_surplus, own_goal=goal)
-        return Prepared(g, obs, from_observation(obs), view.belief.version, self.back_slots(g, obs, view),
+        return Prepared(g, obs, from_observation(obs), view.belief.version, self.back_slot(g, obs, view),
                         self.handover_slot(g, obs, view))
 
-    def back_slots(self, g: CombinedGraph, obs: Observation, view: RobotView) -> tuple[int, ...]:
-        """The action slots whose nodes lie (within half a node spacing) on cells where this robot
-        decided since its map last changed, when `backtrack` closes them now: the robot has moved
-        since its last decision, and ("once") it stands on such a cell again, i.e. it is going
-        round a loop (of any length: a 3-cell loop of a corridor robot ran for 25 steps)."""
+    def back_slot(self, g: CombinedGraph, obs: Observation, view: RobotView) -> int:
+        """The action slot whose node is where this robot made its previous decision (within half a
+        node spacing), when `backtrack` closes it now: the robot has moved since, its map has not
+        changed, and ("once") it stands where it decided two decisions ago. Else -1."""
         mode = self.knobs["backtrack"]
-        version, cells = self._since_change
-        if mode == "open" or not cells or version != view.belief.version:
-            return ()
+        if mode == "open" or not self._decisions:
+            return -1
         here = np.array([int(view.position[0]), int(view.position[1])])
         near = 0.5 * self.graph.params.node_spacing
-        seen = np.asarray(cells, dtype=float)
-        gap_here = np.hypot(*(seen - here).T)
-        if tuple(here) == cells[-1]:  # not moved since (stayed, or the move was blocked)
-            return ()
-        if mode == "once" and not (gap_here[:-1] <= near).any():
-            return ()
+        (last, version) = self._decisions[-1]
+        if version != view.belief.version or tuple(here) == last:
+            return -1
+        if mode == "once":
+            if len(self._decisions) < 2:
+                return -1
+            before, version_before = self._decisions[0]
+            if version_before != view.belief.version or np.hypot(*(here - before)) > near:
+                return -1
         slots = np.flatnonzero(obs.neighbor_mask[1:]) + 1
         if len(slots) == 0:
-            return ()
-        xy = g.xy[obs.neighbor_indices[slots]].astype(float)  # (a move cut part-way stops off the nodes)
-        gap = np.hypot(*(xy[:, None, :] - seen[None]).transpose(2, 0, 1)).min(1)
-        return tuple(int(x) for x in slots[gap <= near])
+            return -1
+        gap = np.hypot(*(g.xy[obs.neighbor_indices[slots]] - last).T)
+        best = int(np.argmin(gap))  # (a move cut part-way along an edge stops off the nodes)
+        return int(slots[best]) if gap[best] <= near else -1
 
     def handover_slot(self, g: CombinedGraph, obs: Observation, view: RobotView) -> int:
         """The slot toward the teammate to hand the map to (`handover`; 0 while waiting for it),
@@ -236,10 +237,7 @@ class IR2Planner(GraphPlanner):
         node = int(prep.obs.neighbor_indices[slot])
         if node < 0:
             raise ValueError(f"slot {slot} is empty")
-        version, cells = self._since_change
-        if version != prep.belief_version:
-            cells = []
-        self._since_change = (prep.belief_version, [*cells[-63:], (int(view.position[0]), int(view.position[1]))])
+        self._decisions = [*self._decisions[-1:], ((int(view.position[0]), int(view.position[1])), prep.belief_version)]
         self.goal = heading(prep.graph, prep.obs, node)
         intent = {"heading": list(self.goal) if self.goal is not None else None}
         if self.knobs["handover"]:
@@ -257,7 +255,8 @@ class IR2Planner(GraphPlanner):
             closed.append(0)
         elif not self.knobs["stay_when_owed"] and stay_is_owed(prep.obs):
             closed.append(0)
-        closed.extend(prep.back_slots)
+        if prep.back_slot >= 0:
+            closed.append(prep.back_slot)
         n_open = int(prep.obs.neighbor_mask.sum())
         if len(closed) >= n_open:  # keep a move: the way back before an idle stay
             closed = [s for s in closed if s == 0][: n_open - 1]
