@@ -222,6 +222,7 @@ def test_ir2_handover_takes_a_finished_robot_to_meet_an_owed_teammate_and_waits_
     p = make_planner("ir2", 0, 2, b.shape, {"checkpoint": "unused", "map_surplus": "off", "handover": True})
     assert prep_at(p, (150, 13), 5, record(5), connected=[1]).handover_slot == -1  # linked: maps merged
     assert prep_at(p, (150, 13), 5, record(5, explored=b.free_cells)).handover_slot == -1  # not behind
+    assert prep_at(p, (150, 13), 5 + 41, record(5)).handover_slot == -1  # news too old to go by
 
     # k walks 390 -> 200 (19 steps at 10 cells a step); we reach x=200 in 5: meet it there, wait till 5 + 19 + 10
     prep = prep_at(p, (150, 13), 5, record(5))

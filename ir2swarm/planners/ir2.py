@@ -204,6 +204,8 @@ class IR2Planner(GraphPlanner):
             rec = self.believed[k]
             if k in view.connected or view.belief.free_cells - rec.explored_cells < min_delta:
                 continue
+            if view.step - rec.step > HANDOVER_MAX_AGE:
+                continue  # where k is now is anybody's guess: wandering after it cost more than staying
             s = self._handed.get(k)
             if s is None or s["step"] != rec.step:  # fresher news of k: plan afresh
                 s = self._handed[k] = {"step": rec.step, "tried": [], "point": None, "until": 0}
@@ -306,6 +308,10 @@ class IR2Planner(GraphPlanner):
 
 
 HANDOVER_WAIT = 10  # steps a robot waits at a meeting point past the teammate's expected arrival
+# Oldest news of a teammate worth going after (the observation's claim_max_age). Chasing a 110-step
+# old record, four finished robots of complex eval map 2 (seed 0) wandered for 221 steps (D 8752)
+# and the episode failed; standing still, they were met and it ended at step 198.
+HANDOVER_MAX_AGE = 40
 
 
 def meeting_point(rec, now: int, tried: list, near: float, speed: float, d_me: np.ndarray, node_near):
