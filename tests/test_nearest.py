@@ -222,7 +222,12 @@ def test_ir2_handover_takes_a_finished_robot_to_meet_an_owed_teammate_and_waits_
     p = make_planner("ir2", 0, 2, b.shape, {"checkpoint": "unused", "map_surplus": "off", "handover": True})
     assert prep_at(p, (150, 13), 5, record(5), connected=[1]).handover_slot == -1  # linked: maps merged
     assert prep_at(p, (150, 13), 5, record(5, explored=b.free_cells)).handover_slot == -1  # not behind
-    assert prep_at(p, (150, 13), 5 + 41, record(5)).handover_slot == -1  # news too old to go by
+    # a linked teammate with a lower id goes for k already: this one stays where k may come back to
+    third = make_planner("ir2", 2, 3, b.shape, {"checkpoint": "unused", "map_surplus": "off"})
+    for chasing, expect_move in ((None, True), (1, False)):
+        mate = TeammateRecord(np.array([140, 13]), 5, b.free_cells, {"heading": None, "handover": chasing})
+        prep = third.prepare(RobotView(2, 3, 5, np.array([150, 13]), b, {0: mate, 1: record(5)}, [0], distance=50.0))
+        assert (prep.handover_slot > 0) == expect_move
 
     # k walks 390 -> 200 (19 steps at 10 cells a step); we reach x=200 in 5: meet it there, wait till 5 + 19 + 10
     prep = prep_at(p, (150, 13), 5, record(5))

@@ -114,7 +114,8 @@ class IR2Planner(GraphPlanner):
         # (cell, belief version) of the last two decisions, oldest first: see `backtrack`
         self._decisions: list[tuple[tuple[int, int], int]] = []
         # teammate -> (step of its record, handover points reached since): see `handover`
-        self._handed: dict[int, tuple[int, list[tuple[int, int]]]] = {}
+        self._handed: dict[int, dict] = {}
+        self.handover_to: int | None = None  # the teammate this robot goes to meet (shared as intent["handover"])
 
     @property
     def policy(self):
@@ -199,13 +200,14 @@ class IR2Planner(GraphPlanner):
         def node_near(xy) -> int:  # the reachable node nearest the point
             return int(np.argmin(np.where(reach, np.hypot(*(g.xy - np.asarray(xy)).T), np.inf)))
 
-        best: tuple[float, int] | None = None  # (path length, node); node == cur: wait here
+        self.handover_to = None
+        best: tuple[float, int, int] | None = None  # (path length, node, k); node == cur: wait here
         for k in sorted(self.believed):
             rec = self.believed[k]
             if k in view.connected or view.belief.free_cells - rec.explored_cells < min_delta:
                 continue
-            if view.step - rec.step > HANDOVER_MAX_AGE:
-                continue  # where k is now is anybody's guess: wandering after it cost more than staying
+            if any((view.teammates[r].intent or {}).get("handover") == k for r in view.connected if r < self.robot_id):
+                continue  # a linked teammate goes for k already: stay where k may come back to us
             s = self._handed.get(k)
             if s is None or s["step"] != rec.step:  # fresher news of k: plan afresh
                 s = self._handed[k] = {"step": rec.step, "tried": [], "point": None, "until": 0}
@@ -222,9 +224,10 @@ class IR2Planner(GraphPlanner):
                 s["tried"].append(s["point"])  # k did not come: the next point of its way
                 s["point"] = None
             if s["point"] is not None and (best is None or d_me[node] < best[0]):
-                best = (float(d_me[node]), node)
+                best = (float(d_me[node]), node, k)
         if best is None:
             return -1
+        self.handover_to = best[2]
         if best[1] == cur:
             return 0
         d_goal, _ = g.dijkstra(best[1])
@@ -244,6 +247,7 @@ class IR2Planner(GraphPlanner):
         intent = {"heading": list(self.goal) if self.goal is not None else None}
         if self.knobs["handover"]:
             intent["frontier"] = shared_frontier(view)
+            intent["handover"] = self.handover_to if prep.handover_slot >= 0 else None
         return Decision(self.drive_to(view.position, self.waypoint(prep.graph, node)), intent)
 
     def closed_slots(self, prep: Prepared) -> list[int]:
@@ -308,10 +312,6 @@ class IR2Planner(GraphPlanner):
 
 
 HANDOVER_WAIT = 10  # steps a robot waits at a meeting point past the teammate's expected arrival
-# Oldest news of a teammate worth going after (the observation's claim_max_age). Chasing a 110-step
-# old record, four finished robots of complex eval map 2 (seed 0) wandered for 221 steps (D 8752)
-# and the episode failed; standing still, they were met and it ended at step 198.
-HANDOVER_MAX_AGE = 40
 
 
 def meeting_point(rec, now: int, tried: list, near: float, speed: float, d_me: np.ndarray, node_near):
