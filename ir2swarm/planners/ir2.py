@@ -72,12 +72,16 @@ DEFAULTS = {
     # utility left goes to meet the nearest teammate out of contact whose map is behind its own by
     # at least dM_min, along that teammate's predicted way (where it was heard, the goal it shared,
     # then the frontier it shared, nearest first), at the first point it can reach before the
-    # teammate, and waits there (`meeting_point`). The policy decides every other step. The learnt
-    # policy mostly stays in this state (its teacher's labels there are mostly "stay": 68 of 108 in
-    # ten DAgger episodes), so a finished team stood while one robot re-explored what they knew:
-    # hybrid eval map 5 (seed 0), union of the maps complete at step 44, the episode 121 steps
-    # (pursuit 58; 86 with the rule). Chosen on eval seed 1 (30 maps, shipped model, S % / D):
-    # hybrid off 96.7 / 1340, on 100 / 1334; corridor off 93.3 / 3300, on 96.7 / 3303.
+    # teammate, and waits there (`meeting_point`); of linked robots only the lowest id goes for a
+    # given teammate, the others stay where it may come back. The policy decides every other step.
+    # The learnt policy mostly stays in this state (its teacher's labels there are mostly "stay":
+    # 68 of 108 in ten DAgger episodes), so a finished team stood while one robot re-explored what
+    # they knew: hybrid eval map 5 (seed 0), union of the maps complete at step 44, episode 121
+    # steps (pursuit 58; 86 with the rule). Chosen on eval seed 1 (30 maps each, shipped model, S %
+    # / D): off: hybrid 96.7 / 1340, corridor 93.3 / 3300; every finished robot chasing: 100 / 1334,
+    # 96.7 / 3303, but on complex map 2 (seed 0) four robots chased a 110-step-old record for 221
+    # steps and the episode failed (198 steps without the rule); one chaser: 100 / 1332, 93.3 / 3296
+    # (complex map 2: success in 216 steps).
     "handover": True,
 }
 
