@@ -66,7 +66,11 @@ class RuntimeConfig:
     tick_timeout: float = 10.0  # longest wait for a robot's answer (or the radio) in one tick
     startup_timeout: float = 60.0  # longest wait for every process to come up
     resend_after: float = 1.0  # re-publish a tick's observation to a robot that has not answered
-    grace: float = 3.0  # on stop: wait this long before terminate, and again before kill
+    # on stop: wait this long before terminate, and again before kill. A clean exit is not hurried
+    # by it (the wait ends when the process does); 3 s was too short for six processes tearing
+    # down torch, Zenoh and Rerun at once on 2 loaded cores (an ir2 launch counted two robots that
+    # had logged "stopped (done)" as failed, exit -15, and returned 1)
+    grace: float = 10.0
     max_queue_ticks: int = 10  # broker: drop a message held this long on a down link
     # per-kind byte caps over ir2swarm.wire.DEFAULT_MAX_BYTES, e.g. {share: 4194304}; bigger is rejected
     max_message_bytes: dict[str, int] = field(default_factory=dict)
