@@ -117,7 +117,7 @@ class IR2Planner(GraphPlanner):
         self.goal: tuple[int, int] | None = None  # shared as intent["heading"]: see heading()
         # (cell, belief version) of the last two decisions, oldest first: see `backtrack`
         self._decisions: list[tuple[tuple[int, int], int]] = []
-        # teammate -> (step of its record, handover points reached since): see `handover`
+        # teammate -> {step of its record, meeting points tried since, current point, wait until}
         self._handed: dict[int, dict] = {}
         self.handover_to: int | None = None  # the teammate this robot goes to meet (shared as intent["handover"])
 
@@ -195,6 +195,14 @@ class IR2Planner(GraphPlanner):
         p = self.obs_params
         h, w = view.belief.grid.shape
         min_delta = p.surplus_min_delta if p.surplus_min_delta is not None else 0.01 * h * w
+        self.handover_to = None
+        owed = [k for k in sorted(self.believed) if k not in view.connected
+                and view.belief.free_cells - self.believed[k].explored_cells >= min_delta
+                # a linked teammate with a lower id goes for k already: stay where k may come back to us
+                and not any((view.teammates[r].intent or {}).get("handover") == k
+                            for r in view.connected if r < self.robot_id)]
+        if not owed:
+            return -1
         cur = int(obs.current_index)
         d_me, _ = g.dijkstra(cur)
         reach = np.isfinite(d_me)
@@ -204,14 +212,9 @@ class IR2Planner(GraphPlanner):
         def node_near(xy) -> int:  # the reachable node nearest the point
             return int(np.argmin(np.where(reach, np.hypot(*(g.xy - np.asarray(xy)).T), np.inf)))
 
-        self.handover_to = None
         best: tuple[float, int, int] | None = None  # (path length, node, k); node == cur: wait here
-        for k in sorted(self.believed):
+        for k in owed:
             rec = self.believed[k]
-            if k in view.connected or view.belief.free_cells - rec.explored_cells < min_delta:
-                continue
-            if any((view.teammates[r].intent or {}).get("handover") == k for r in view.connected if r < self.robot_id):
-                continue  # a linked teammate goes for k already: stay where k may come back to us
             s = self._handed.get(k)
             if s is None or s["step"] != rec.step:  # fresher news of k: plan afresh
                 s = self._handed[k] = {"step": rec.step, "tried": [], "point": None, "until": 0}
