@@ -32,7 +32,7 @@ from ir2swarm.graph import CombinedGraph
 from ir2swarm.observation import FEATURES, Observation, ObservationParams
 from ir2swarm.planners.base import Decision, RobotView, check_params
 from ir2swarm.planners.common import MOTION_DEFAULTS, GraphPlanner
-from ir2swarm.planners.pursuit import frontier_clusters, nearest_chain
+from ir2swarm.planners.pursuit import frontier_clusters, nearest_chain, reachable_nearest
 from ir2swarm.policy import GraphInput, collate, from_observation, load_model
 
 DEFAULTS = {
@@ -192,9 +192,7 @@ class IR2Planner(GraphPlanner):
             return -1
         if (obs.features[:, FEATURES.index("utility")] > 0).any():
             return -1
-        p = self.obs_params
-        h, w = view.belief.grid.shape
-        min_delta = p.surplus_min_delta if p.surplus_min_delta is not None else 0.01 * h * w
+        min_delta = self.obs_params.min_delta_cells(view.belief.grid.size)
         self.handover_to = None
         owed = [k for k in sorted(self.believed) if k not in view.connected
                 and view.belief.free_cells - self.believed[k].explored_cells >= min_delta
@@ -205,12 +203,8 @@ class IR2Planner(GraphPlanner):
             return -1
         cur = int(obs.current_index)
         d_me, _ = g.dijkstra(cur)
-        reach = np.isfinite(d_me)
         near = 0.5 * self.graph.params.node_spacing
         speed = view.distance / view.step if view.step > 0 and view.distance > 0 else 10.0  # cells per step
-
-        def node_near(xy) -> int:  # the reachable node nearest the point
-            return int(np.argmin(np.where(reach, np.hypot(*(g.xy - np.asarray(xy)).T), np.inf)))
 
         best: tuple[float, int, int] | None = None  # (path length, node, k); node == cur: wait here
         for k in owed:
@@ -220,10 +214,10 @@ class IR2Planner(GraphPlanner):
                 s = self._handed[k] = {"step": rec.step, "tried": [], "point": None, "until": 0}
             for _ in range(4):
                 if s["point"] is None:
-                    s["point"], s["until"] = meeting_point(rec, view.step, s["tried"], near, speed, d_me, node_near)
+                    s["point"], s["until"] = meeting_point(g, rec, view.step, s["tried"], near, speed, d_me)
                     if s["point"] is None:
                         break
-                node = node_near(s["point"])
+                node = reachable_nearest(g, d_me, s["point"])
                 if node != cur:
                     break
                 if view.step < s["until"]:
@@ -321,7 +315,7 @@ class IR2Planner(GraphPlanner):
 HANDOVER_WAIT = 10  # steps a robot waits at a meeting point past the teammate's expected arrival
 
 
-def meeting_point(rec, now: int, tried: list, near: float, speed: float, d_me: np.ndarray, node_near):
+def meeting_point(g: CombinedGraph, rec, now: int, tried: list, near: float, speed: float, d_me: np.ndarray):
     """Where to meet teammate k (its record `rec`) to hand it our map, and the step to wait there
     until: k is predicted to walk from where it was heard, by the goal it shared, through the
     frontier it shared (nearest first; it must see all of it to finish), at our own speed. The
@@ -336,7 +330,7 @@ def meeting_point(rec, now: int, tried: list, near: float, speed: float, d_me: n
     chain += [front[i] for i in nearest_chain(chain[-1], front, len(front))]
     cum = np.concatenate([[0.0], np.cumsum([np.hypot(*(b - a)) for a, b in zip(chain, chain[1:])])])
     t_k = cum / speed - (now - rec.step)  # steps from now until k is there
-    t_me = np.array([d_me[node_near(xy)] for xy in chain]) / speed
+    t_me = np.array([d_me[reachable_nearest(g, d_me, xy)] for xy in chain]) / speed
     fresh = np.array([not any(np.hypot(*(xy - np.asarray(t))) <= near for t in tried) for xy in chain])
     ok = fresh & np.isfinite(t_me)
     if not ok.any():
