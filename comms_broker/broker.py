@@ -82,6 +82,8 @@ class Broker:
                     self.handle(key, msg)
                 self.flush()
                 presence.poll()
+                for note in presence.drain_notes():
+                    self.log(note)
                 if presence.gone_for("world") > WORLD_STOP_WAIT and self.stop_reason is None:  # no `stop` came
                     self.stop_reason = "world gone"
                 elif presence.cut_off_for() > self.cfg.runtime.router_timeout:

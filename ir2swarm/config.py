@@ -82,8 +82,9 @@ class RuntimeConfig:
     broker_restarts: int = 3  # launch brings a dead comms broker back this many times
     router_timeout: float = 30.0  # a process cut off from the router waits this long for it to come back
     # around our own router outage, a token must stay gone this long (of router connectivity) to
-    # count as lost: longer than the clients' reconnections spread (1 s retries, runtime.session)
-    liveliness_grace: float = 2.0
+    # count as lost: longer than the clients' reconnections spread (0.5 s retries, runtime.session,
+    # plus handshakes on loaded cores; 2 s once took a robot for lost in CI). Processes log the lag.
+    liveliness_grace: float = 5.0
     min_tick: float = 0.0  # lockstep: a tick lasts at least this long (watching live; results unchanged)
 
     def __post_init__(self) -> None:

@@ -171,6 +171,8 @@ class Agent:
         teammate back after it was gone: a new process, holding nothing of ours. Losses count only
         while we are linked to the router (`ir2swarm.runtime.presence`)."""
         came, went = self.presence.poll()
+        for note in self.presence.drain_notes():
+            self.log(f"tick {self.obs_tick}: {note}")
         for role, ident in went:
             if role == "broker" and self.broker_up:
                 self.broker_up = False

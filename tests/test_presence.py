@@ -80,6 +80,11 @@ def test_deletes_from_our_outage_seen_by_check_link_between_polls_do_not_count()
     assert presence.poll() == ([], [])
     clock.t += 10 * GRACE
     assert presence.poll() == ([], [])  # nobody was lost
+    # the log says how long the outage lasted and the largest reconnection lag (grace's margin)
+    assert presence.drain_notes() == ["lost the Zenoh router; waiting for it (runtime.router_timeout)",
+                                      "the Zenoh router is back after 3.0 s",
+                                      "back from the outage: robot-0, robot-1, robot-2 (at most 0.5 s after our link)"]
+    assert presence.drain_notes() == []
 
 
 def test_a_token_that_stays_away_after_our_outage_counts_once_grace_of_link_has_passed():
@@ -96,6 +101,7 @@ def test_a_token_that_stays_away_after_our_outage_counts_once_grace_of_link_has_
     assert presence.poll() == ([], [])
     clock.t += 0.2
     assert presence.poll() == ([], [("robot", "2")])
+    assert presence.drain_notes()[-1] == "robot 2 stayed away 2.0 s after our link: gone (runtime.liveliness_grace)"
     assert presence.gone_for("robot", 2) == 0.0
     clock.t += 1.0
     assert presence.gone_for("robot", 2) == 1.0

@@ -246,7 +246,10 @@ def test_router_restart_is_survived(run_factory):
         router.wait(5)
     assert code == 0, out[-3000:]
     assert summary["success"], out[-3000:]
-    assert [r["status"] for r in summary["robots"]] == ["done"] * ROBOTS  # nobody was taken for lost
+    statuses = [r["status"] for r in summary["robots"]]
+    logs = "".join((run.dir / f"{name}.log").read_text()[-1500:] for name in ["world", *(f"robot-{k}" for k in range(ROBOTS))]
+                   if (run.dir / f"{name}.log").exists())
+    assert statuses == ["done"] * ROBOTS, logs  # nobody was taken for lost
     world = json.loads((run.dir / "world.json").read_text())
     assert world["router_outages"] >= 1
 

@@ -205,8 +205,7 @@ class World:
         while time.monotonic() < deadline and not process.stop_requested():
             time.sleep(0.1)
             if self.presence.check_link():
-                self.log(f"tick {self.tick}: the router is back")
-                return True
+                return True  # watch_liveliness logs how long it was away
         return False
 
     def encode_obs(self, t: int, k: int, with_start: bool) -> bytes:
@@ -262,10 +261,9 @@ class World:
     def watch_liveliness(self, mid_tick: bool = False) -> None:
         """Robots lost (token gone: at once when a link closes, else after the lease) and back
         (`robot_agent --rejoin`); broker outages; router outages (`ir2swarm.runtime.presence`)."""
-        outages = self.presence.outages
         came, went = self.presence.poll()
-        if self.presence.outages > outages:
-            self.log(f"tick {self.tick}: lost the Zenoh router; waiting for it (runtime.router_timeout)")
+        for note in self.presence.drain_notes():
+            self.log(f"tick {self.tick}: {note}")
         for role, ident in went + came:
             if not ident.isdigit():
                 continue

@@ -47,6 +47,8 @@ class Presence:
         self._linked_since: float | None = now - grace if router_connected(session) else None
         self.outage_since: float | None = None if self._linked_since is not None else now
         self.outages = 0  # router outages seen
+        # what a log should say about our link and members back from an outage (the owner drains it)
+        self.notes: list[str] = []
         self._outages_polled = 0  # outages seen by the last poll (check_link may see one between polls)
 
     def check_link(self) -> bool:
@@ -54,11 +56,14 @@ class Presence:
         now = self._clock()
         if router_connected(self._session):
             if self._linked_since is None:
+                if self.outage_since is not None:
+                    self.notes.append(f"the Zenoh router is back after {now - self.outage_since:.1f} s")
                 self._linked_since, self.outage_since = now, None
             return True
         if self._linked_since is not None:
             self._linked_since, self.outage_since = None, now
             self.outages += 1
+            self.notes.append("lost the Zenoh router; waiting for it (runtime.router_timeout)")
         return False
 
     def poll(self) -> tuple[list[Member], list[Member]]:
@@ -72,13 +77,17 @@ class Presence:
         self._outages_polled = self.outages
         came: list[Member] = []
         went: list[Member] = []
+        back: dict[str, float] = {}  # members back from our outage -> seconds after our link
         while (sample := self._sub.try_recv()) is not None:
             member = wire.parse_token(str(sample.key_expr))
             if member is None:
                 continue
             if sample.kind == zenoh.SampleKind.PUT:
-                if self._leaving.pop(member, None) is None and member not in self.up:
+                left = self._leaving.pop(member, None)
+                if left is None and member not in self.up:
                     came.append(member)
+                elif left is not None and self._linked_since is not None:
+                    back[f"{member[0]}-{member[1]}"] = now - max(left, self._linked_since)
                 self.up.add(member)
                 self._gone_at.pop(member, None)
             elif member in self.up and steady and member not in self._leaving:
@@ -92,9 +101,18 @@ class Presence:
                     del self._leaving[member]
                     self.up.discard(member)
                     went.append(member)
+                    self.notes.append(f"{member[0]} {member[1]} stayed away {self.grace:.1f} s after our link: "
+                                      "gone (runtime.liveliness_grace)")
+        if back:  # the largest lag is the margin runtime.liveliness_grace has to cover
+            self.notes.append(f"back from the outage: {', '.join(sorted(back))} "
+                              f"(at most {max(back.values()):.1f} s after our link)")
         for member in went:
             self._gone_at[member] = now
         return came, went
+
+    def drain_notes(self) -> list[str]:
+        notes, self.notes = self.notes, []
+        return notes
 
     def gone_for(self, role: str, ident: int | str = 0) -> float:
         """Seconds since this member was reported gone (0 while up or never seen)."""

@@ -19,7 +19,7 @@ import zenoh
 from ir2swarm import wire
 from ir2swarm.runtime import validate
 
-RECONNECT = {"period_init_ms": 250, "period_max_ms": 1000, "period_increase_factor": 2.0}
+RECONNECT = {"period_init_ms": 250, "period_max_ms": 500, "period_increase_factor": 2.0}
 CHANNEL_CAPACITY = 4096  # messages per subscriber queue; a full queue back-pressures only that reader
 
 
@@ -34,7 +34,7 @@ def session_config(mode: str = "client", connect: str | None = None, listen: str
     conf.insert_json5("scouting/gossip/enabled", "false")
     if connect:
         conf.insert_json5("connect/endpoints", json.dumps([connect]))
-        # back within a second of the router (zenoh's default backs off to 4 s), so that after a
+        # back within half a second of the router (zenoh's default backs off to 4 s), so that after a
         # router restart every client is back well inside runtime.liveliness_grace of the others
         conf.insert_json5("connect/retry", json.dumps(RECONNECT))
     if listen:
