@@ -101,6 +101,34 @@ def test_model_file_round_trip_and_bad_files(tmp_path, net):
         load_model(tmp_path / "other.pt")
 
 
+def test_averaged_model_holds_the_mean_weights_and_refuses_other_networks(tmp_path, net):
+    from ir2swarm.cli import main
+    from ir2swarm.policy import average_models
+
+    torch.manual_seed(1)
+    other = PolicyNet(net_config("tiny")).eval()
+    a = save_model(tmp_path / "a.pt", net, {"stage": 2, "episodes": 10})
+    b = save_model(tmp_path / "b.pt", other, {"stage": 2, "episodes": 40})
+    assert main(["train", "--average", str(a), str(b), "--export", str(tmp_path / "avg.pt")]) == 0
+    avg, meta = load_model(tmp_path / "avg.pt")
+    for k, v in avg.state_dict().items():
+        assert torch.allclose(v, (net.state_dict()[k] + other.state_dict()[k]) / 2, atol=1e-6), k
+    assert [m["episodes"] for m in meta["averaged_from"]] == [10, 40]
+    assert "--average" in meta["command"]
+    same, _ = average_models([a, a])  # a model averaged with itself decides as it does
+    g = collate([random_graph(np.random.default_rng(2), 12)])
+    with torch.no_grad():
+        assert torch.allclose(same(g), net(g), atol=1e-5)
+    c = save_model(tmp_path / "c.pt", PolicyNet(net_config("small")), {})
+    with pytest.raises(ModelError, match="differs"):
+        average_models([a, c])
+    d = save_model(tmp_path / "d.pt", other, {"map_surplus": False})
+    with pytest.raises(ModelError, match="map_surplus"):
+        average_models([a, d])
+    assert main(["train", "--average", str(a), str(c), "--export", str(tmp_path / "x.pt")]) == 2
+    assert not (tmp_path / "x.pt").exists()
+
+
 def test_path_features_follow_the_graph_not_the_straight_line():
     from ir2swarm.observation import FEATURES, Observation
     from ir2swarm.policy.batch import PATH_CLIP, PATH_SCALE, from_observation

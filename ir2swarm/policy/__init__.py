@@ -70,5 +70,33 @@ def load_model(path: str | Path | None = None) -> tuple[PolicyNet, dict]:
     return _CACHE[key]
 
 
-__all__ = ["GraphInput", "ModelError", "NetConfig", "PRESETS", "PolicyNet", "SlotCritic", "TwinCritic", "collate",
+def average_models(paths: list[str | Path]) -> tuple[PolicyNet, dict]:
+    """The uniform average of the weights of model files of one lineage (fine-tuned from one
+    another, e.g. snapshots of a run and the model it started from): a "model soup" (Wortsman et
+    al. 2022) or stochastic weight averaging (Izmailov et al. 2018). Averaging in one loss basin
+    cancels part of each snapshot's own imitation error; it does not make sense across unrelated
+    initialisations. Every file must have the same network config and the same observation
+    (map_surplus on or off)."""
+    if len(paths) < 2:
+        raise ModelError("averaging needs at least two model files")
+    models = [load_model(p) for p in paths]
+    first_net, first_meta = models[0][0].cfg.to_dict(), models[0][1]
+    for p, (net, meta) in zip(paths[1:], models[1:]):
+        if net.cfg.to_dict() != first_net:
+            raise ModelError(f"{p}: network {net.cfg.to_dict()} differs from {paths[0]}'s {first_net}")
+        if meta.get("map_surplus", True) != first_meta.get("map_surplus", True):
+            raise ModelError(f"{p}: map_surplus differs from {paths[0]}'s (the ablation reads other inputs)")
+    states = [net.state_dict() for net, _ in models]
+    avg = PolicyNet(models[0][0].cfg)
+    avg.load_state_dict({k: torch.stack([s[k].float() for s in states]).mean(0).to(states[0][k].dtype)
+                         for k in states[0]})
+    avg.eval()
+    keep = ("stage", "episodes", "updates", "wall_s", "code_version", "out")
+    meta = {"network": first_meta.get("network"), "map_surplus": first_meta.get("map_surplus", True),
+            "averaged_from": [dict({"file": str(p)}, **{k: m[k] for k in keep if k in m})
+                              for p, (_net, m) in zip(paths, models)]}
+    return avg, meta
+
+
+__all__ = ["average_models", "GraphInput", "ModelError", "NetConfig", "PRESETS", "PolicyNet", "SlotCritic", "TwinCritic", "collate",
            "default_model_path", "from_observation", "load_model", "masked_distribution", "net_config", "save_model"]

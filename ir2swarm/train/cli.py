@@ -12,8 +12,8 @@ def add_parser(sub) -> None:
     p = sub.add_parser("train", help="train the IR2 policy (behaviour cloning warm start, then discrete SAC)",
                        description="Train the IR2 policy: DAgger from a teacher planner, then discrete SAC, "
                                    "rollouts on Ray actors. Checkpoints land in the config's `out` folder.")
-    p.add_argument("--config", required=True, type=existing_file,
-                   help="training YAML (configs/train-stage1.yaml, train-stage2.yaml); required")
+    p.add_argument("--config", type=existing_file,
+                   help="training YAML (configs/train-stage1.yaml, train-stage2.yaml); required unless --average")
     p.add_argument("--resume", action="store_true", help="continue OUT/checkpoint.pt (same curves, same streams)")
     p.add_argument("--workers", type=non_negative_int, default=None,
                    help="Ray rollout actors (default: the config's `workers`; 0 = in-process)")
@@ -26,6 +26,9 @@ def add_parser(sub) -> None:
                    help="stop (and checkpoint) after this many minutes (default: run the config's whole schedule)")
     p.add_argument("--export", default=None, metavar="FILE", type=output_file,
                    help="only write OUT's policy to FILE (e.g. models/ir2.pt) and exit (default: train)")
+    p.add_argument("--average", nargs="+", default=None, metavar="MODEL", type=existing_file,
+                   help="only write the uniform weight average of these model files of one lineage (snapshots "
+                        "of a run and the model it started from) to --export FILE, and exit")
     p.add_argument("--quiet", action="store_true", help="no live progress line")
     p.set_defaults(func=run)
 
@@ -34,6 +37,10 @@ def run(args: argparse.Namespace) -> int:
     from ir2swarm.config import ConfigError
     from ir2swarm.train.config import load_train_config
 
+    if args.average:
+        return average(args.average, args.export)
+    if not args.config:
+        raise ConfigError("train: --config is required (or --average MODEL... --export FILE)")
     overrides = {}
     if args.workers is not None:
         overrides["workers"] = args.workers
@@ -53,6 +60,25 @@ def run(args: argparse.Namespace) -> int:
     summary = Trainer(cfg, resume=args.resume, ray_address=args.ray_address, progress=not args.quiet,
                       max_minutes=args.minutes).run()
     print(summary)
+    return 0
+
+
+def average(paths: list[str], path: str | None) -> int:
+    from ir2swarm.config import ConfigError
+    from ir2swarm.policy import ModelError, average_models, save_model
+
+    if not path:
+        raise ConfigError("--average: say where the averaged model goes with --export FILE")
+    try:
+        policy, meta = average_models(paths)
+    except ModelError as exc:
+        raise ConfigError(f"--average: {exc}") from None
+    meta["command"] = " ".join(["ir2swarm train --average", *map(str, paths), "--export", str(path)])
+    try:
+        save_model(path, policy, meta)
+    except OSError as exc:
+        raise ConfigError(f"--export: cannot write {path} ({exc.strerror or exc})") from None
+    print(f"average of {len(paths)} models -> {path}")
     return 0
 
 
