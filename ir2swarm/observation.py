@@ -59,14 +59,14 @@ class ObservationParams:
     """dM_min in cells; None = 1 % of the map area H*W. Authors: MIN_MAP_DELTA_MAP_RATIO=0.01 times the map area."""
     surplus_scale: float | None = None
     """dM' = dM * surplus_scale; None = 8 / (H*W). Authors: MAP_DELTA_NORM_FACTOR / map area."""
-
-    def min_delta_cells(self, area: float) -> float:
-        """dM_min in cells for a map of `area` cells: how far behind a teammate's map must be to be owed."""
-        return self.surplus_min_delta if self.surplus_min_delta is not None else 0.01 * area
     claim_radius: float = 60.0
     """Cells around a teammate's shared goal marked goal_lower / goal_higher (nearest's claim_radius)."""
     claim_max_age: int = 40
     """Steps after which a teammate's shared goal is ignored (nearest's claim_max_age)."""
+
+    def min_delta_cells(self, area: float) -> float:
+        """dM_min in cells for a map of `area` cells: how far behind a teammate's map must be to be owed."""
+        return self.surplus_min_delta if self.surplus_min_delta is not None else 0.01 * area
 
 
 @dataclass
