@@ -49,7 +49,7 @@ class SimConfig:
 
 @dataclass
 class EvalConfig:
-    planner: Literal["nearest", "pursuit", "preplanned", "ir2"] = "nearest"
+    planner: Literal["nearest", "pursuit", "preplanned", "ir2", "pursuit-oracle"] = "nearest"
     maps: Optional[str] = None  # folder of map files (PNG, ROS YAML, .npy)
     kind: Optional[str] = None  # or a generator kind
     episodes: int = 100

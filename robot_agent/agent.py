@@ -21,7 +21,7 @@ import zenoh
 from ir2swarm import wire
 from ir2swarm.belief import Belief
 from ir2swarm.eval.episode import team_planner
-from ir2swarm.planners import REGISTRY
+from ir2swarm.planners import ROBOT_PLANNERS
 from ir2swarm.planners.base import RobotView
 from ir2swarm.runtime import process, validate
 from ir2swarm.runtime.defaults import DEFAULT_PLANNER
@@ -41,7 +41,7 @@ def build_parser() -> argparse.ArgumentParser:
     p = ArgumentParser(prog="python -m robot_agent", description=__doc__.splitlines()[0])
     process.add_common_args(p)
     p.add_argument("--id", type=non_negative_int, required=True, help="robot id (0 .. n-1); required")
-    p.add_argument("--planner", default=DEFAULT_PLANNER, help=f"one of {', '.join(sorted(REGISTRY))}")
+    p.add_argument("--planner", default=DEFAULT_PLANNER, help=f"one of {', '.join(sorted(ROBOT_PLANNERS))}")
     p.add_argument("--live", action="store_true", help="also stream the recording to a Rerun viewer")
     p.add_argument("--realtime", action="store_true", help="decide on each observation (the world free-runs)")
     p.add_argument("--rejoin", action="store_true",
@@ -66,9 +66,9 @@ def main(argv: list[str] | None = None, parent_pid: int | None = None) -> int:
 class Agent:
     def __init__(self, args: argparse.Namespace):
         self.cfg = process.load_run_config(args, {"runtime": {"lockstep": False}} if args.realtime else None)
-        if args.planner not in REGISTRY:
+        if args.planner not in ROBOT_PLANNERS:
             raise process.ConfigError(f"--planner: unknown planner {args.planner!r} "
-                                      f"(available: {', '.join(sorted(REGISTRY))})")
+                                      f"(available: {', '.join(sorted(ROBOT_PLANNERS))})")
         if args.id < 0:
             raise process.ConfigError(f"--id: must be >= 0, got {args.id}")
         self.id = args.id

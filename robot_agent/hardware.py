@@ -36,7 +36,7 @@ import numpy as np
 from ir2swarm import wire
 from ir2swarm.belief import FREE, OCCUPIED, UNKNOWN, Belief, BeliefDelta, encode_delta
 from ir2swarm.config import ConfigError, from_dict, read_yaml_mapping
-from ir2swarm.planners import REGISTRY, make_planner
+from ir2swarm.planners import ROBOT_PLANNERS, make_planner
 from ir2swarm.planners.base import RobotView
 from ir2swarm.runtime import process
 from ir2swarm.runtime.defaults import DEFAULT_PLANNER
@@ -147,8 +147,8 @@ def check_hardware_config(cfg: HardwareConfig) -> None:
         raise ConfigError(f"map.origin: expected [x, y] in metres, got {m.origin}")
     if not 1 <= m.occupied_from <= 100:
         raise ConfigError(f"map.occupied_from: must be in 1..100, got {m.occupied_from}")
-    if cfg.planner.name not in REGISTRY:
-        raise ConfigError(f"planner.name: unknown planner {cfg.planner.name!r} (available: {', '.join(sorted(REGISTRY))})")
+    if cfg.planner.name not in ROBOT_PLANNERS:
+        raise ConfigError(f"planner.name: unknown planner {cfg.planner.name!r} (available: {', '.join(sorted(ROBOT_PLANNERS))})")
     positive = ("goal_reached_m", "goal_timeout_s", "share_every_s", "link_timeout_s", "step_s", "sensor_range_m")
     for name in positive:
         if not getattr(d, name) > 0:
@@ -524,7 +524,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--config", metavar="YAML", required=True, type=existing_file, help="robot config (see configs/robot.yaml)")
     p.add_argument("--id", type=non_negative_int, help="robot id (overrides robot.id)")
     p.add_argument("--run", metavar="ID", help="team key space (overrides robot.run)")
-    p.add_argument("--planner", help=f"overrides planner.name: one of {', '.join(sorted(REGISTRY))}")
+    p.add_argument("--planner", help=f"overrides planner.name: one of {', '.join(sorted(ROBOT_PLANNERS))}")
     p.add_argument("--seed", type=non_negative_int, default=0, help="planner random seed")
     p.add_argument("--out", metavar="DIR", type=output_dir, help="write robot-<id>.json (every second and at exit)")
     p.add_argument("--secure", metavar="DIR|YAML", help="TLS + login with this robot's credentials (docs/security.md)")

@@ -241,3 +241,30 @@ def test_ir2_handover_takes_a_finished_robot_to_meet_an_owed_teammate_and_waits_
     assert prep.handover_slot > 0 and prep.graph.xy[prep.obs.neighbor_indices[prep.handover_slot], 0] > 200
     prep = prep_at(p, (200, 13), 35, record(35))  # fresher news of k: plan afresh (x=200 again: wait)
     assert prep.handover_slot == 0
+
+
+@pytest.mark.parametrize("bridge", [True, False])
+def test_ir2_handover_grows_a_way_to_a_meeting_point_its_graph_does_not_reach(bridge):
+    """`handover_bridge`: the meeting point (the frontier k shared, x=390) lies beyond our graph (it
+    ends at x=180, the merged map has no nodes there): a bridge is grown to it, so at the next
+    decision a node within reach of the point exists and the robot heads for it, not for the end
+    of its graph where it would "wait" 200 cells away."""
+    from ir2swarm.belief import FREE
+    from ir2swarm.planners.ir2 import disk_mask
+    from ir2swarm.sim import TeammateRecord
+
+    b = corridor_belief(known_to=399)
+    b.observe(np.arange(9, 18), np.full(9, 399), np.ones(9, bool))
+    p = make_planner("ir2", 0, 2, b.shape, {"checkpoint": "unused", "map_surplus": "off", "handover_bridge": bridge})
+    rec = TeammateRecord(np.array([110, 13]), 5, 0, {"heading": None, "frontier": [[390, 13]]})
+    first = p.prepare(RobotView(0, 2, 5, np.array([100, 13]), b, {1: rec}, [], distance=50.0))
+    assert first.graph.xy[:, 0].max() < 200 and p._handed[1]["point"] == (390, 13)
+    nxt = p.prepare(RobotView(0, 2, 6, np.array([100, 13]), b, {1: rec}, [], distance=60.0))
+    gap = np.hypot(*(nxt.graph.xy - np.array([390, 13])).T).min()
+    assert (gap <= 0.5 * p.graph.params.node_spacing * 4) == bridge
+    goal = nxt.graph.xy[nxt.obs.neighbor_indices[nxt.handover_slot]]
+    assert goal[0] > 100  # on its way either way
+    # the bridge target: free cells of the disk only
+    free = b.grid == FREE
+    m = disk_mask(free, (390, 13), 3.0)
+    assert m.any() and not (m & ~free).any() and np.hypot(*(np.argwhere(m)[:, ::-1] - [390, 13]).T).max() <= 3.0

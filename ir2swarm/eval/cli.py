@@ -14,7 +14,7 @@ from ir2swarm.cliargs import (existing_dir, existing_file, non_negative_int, out
 from ir2swarm.config import Config, load_config
 from ir2swarm.maps import KINDS
 
-PLANNERS = ("nearest", "pursuit", "preplanned", "ir2")
+PLANNERS = ("nearest", "pursuit", "preplanned", "ir2", "pursuit-oracle")  # the last is privileged: a reference
 
 
 def _overrides(args: argparse.Namespace) -> dict:

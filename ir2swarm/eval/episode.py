@@ -8,6 +8,7 @@ from typing import Callable
 
 import numpy as np
 
+from ir2swarm.belief import frontier_of
 from ir2swarm.config import Config, planner_params
 from ir2swarm.eval.floor import distance_floor
 from ir2swarm.maps import GroundTruth
@@ -16,11 +17,18 @@ from ir2swarm.planners.base import Planner, RobotView
 from ir2swarm.sim import Simulator, StepInfo
 
 
-def views(sim: Simulator, info: StepInfo) -> list[RobotView]:
+def views(sim: Simulator, info: StepInfo, privileged: bool = False) -> list[RobotView]:
+    """Every robot's view; `privileged` adds the team's merged frontier (for oracle planners)."""
     comp_of = {m: comp for comp in info.components for m in comp}
+    team_frontier = None
+    if privileged:
+        merged = sim.robots[0].belief.grid.copy()
+        for r in sim.robots[1:]:
+            np.maximum(merged, r.belief.grid, out=merged)
+        team_frontier = frontier_of(merged)
     return [
         RobotView(r.id, len(sim.robots), sim.step_count, r.position.copy(), r.belief, r.teammates,
-                  [m for m in comp_of[r.id] if m != r.id], r.distance, float(sim.cfg.sensor_range))
+                  [m for m in comp_of[r.id] if m != r.id], r.distance, float(sim.cfg.sensor_range), team_frontier)
         for r in sim.robots
     ]
 
@@ -54,7 +62,7 @@ def run_episode(gt: GroundTruth, planner: str, cfg: Config, seed: int,
     while not (info.done or info.truncated):
         exchange(planners, info)
         targets, intents = [], []
-        for p, view in zip(planners, views(sim, info)):
+        for p, view in zip(planners, views(sim, info, privileged=planners[0].privileged)):
             t0 = time.perf_counter()
             d = p.decide(view)
             plan_ms.append((time.perf_counter() - t0) * 1e3)

@@ -12,9 +12,14 @@ from ir2swarm.planners.base import Decision, Planner, RobotView
 REGISTRY = {
     "nearest": "ir2swarm.planners.nearest:NearestFrontierPlanner",
     "pursuit": "ir2swarm.planners.pursuit:PursuitPlanner",
+    "pursuit-oracle": "ir2swarm.planners.oracle:OraclePursuitPlanner",  # privileged teacher
     "preplanned": "ir2swarm.planners.preplanned:PreplannedPlanner",
     "ir2": "ir2swarm.planners.ir2:IR2Planner",
 }
+# planners that read privileged inputs (the team's merged map): teachers and references for the
+# simulator only; a robot (runtime, hardware) cannot run them
+PRIVILEGED = frozenset({"pursuit-oracle"})
+ROBOT_PLANNERS = {name: path for name, path in REGISTRY.items() if name not in PRIVILEGED}
 
 
 def planner_class(name: str) -> type[Planner]:
@@ -38,4 +43,4 @@ def make_planner(name: str, robot_id: int, n_robots: int, map_shape, params: dic
     return planner_class(name)(robot_id, n_robots, map_shape, params or {}, rng, graph=graph or {})
 
 
-__all__ = ["Decision", "Planner", "RobotView", "REGISTRY", "make_planner", "planner_class", "planner_defaults"]
+__all__ = ["Decision", "Planner", "RobotView", "REGISTRY", "PRIVILEGED", "ROBOT_PLANNERS", "make_planner", "planner_class", "planner_defaults"]

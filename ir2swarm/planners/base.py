@@ -31,6 +31,9 @@ class RobotView:
     connected: list[int]  # teammates in this robot's connected component now (multi-hop)
     distance: float = 0.0  # path length travelled so far (cells)
     sensor_range: float | None = None  # the robot's own lidar range (cells); None = unknown
+    # Privileged, for teachers and oracle references only (never set in the runtime): the frontier
+    # of the whole team's merged belief, i.e. what is still unexplored by anybody.
+    team_frontier: np.ndarray | None = None
 
     def teammate_age(self, k: int) -> int:
         rec = self.teammates.get(k)
@@ -47,6 +50,7 @@ class Planner(ABC):
     """Base class: subclasses implement `decide`; sharing hooks default to nothing."""
 
     name = "planner"
+    privileged = False  # True: reads RobotView.team_frontier (a teacher, not a fair baseline)
 
     def __init__(self, robot_id: int, n_robots: int, map_shape: tuple[int, int], params: dict | None = None,
                  rng: np.random.Generator | None = None, graph: dict | None = None):

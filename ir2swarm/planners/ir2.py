@@ -28,6 +28,7 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
+from ir2swarm.belief import FREE
 from ir2swarm.graph import CombinedGraph
 from ir2swarm.observation import FEATURES, Observation, ObservationParams
 from ir2swarm.planners.base import Decision, RobotView, check_params
@@ -83,6 +84,11 @@ DEFAULTS = {
     # steps and the episode failed (198 steps without the rule); one chaser: 100 / 1332, 93.3 / 3296
     # (complex map 2: success in 216 steps).
     "handover": True,
+    # Whether a handover meeting point our graph does not come near (a teammate's part of the
+    # map, merged without its graph) gets a bridge grown to it (`bridge_to`); without, the robot
+    # "waited" at its node nearest the point, up to 200 cells away (hybrid map 7 of eval seed 2:
+    # a finished robot waited there for the last 30 steps of a 186-step episode).
+    "handover_bridge": True,
 }
 
 
@@ -218,6 +224,13 @@ class IR2Planner(GraphPlanner):
                     if s["point"] is None:
                         break
                 node = reachable_nearest(g, d_me, s["point"])
+                if (self.knobs["handover_bridge"] and np.hypot(*(g.xy[node] - s["point"])) > 4 * near
+                        and s.get("bridged") != s["point"]
+                        and self.bridge_to(view, disk_mask(view.belief.grid == FREE, s["point"], near))):
+                    # our graph does not come near the point (a teammate's part of the map, merged
+                    # without its graph): "wait here" would wait far from it. Grow a way there; it
+                    # is in the graph from the next decision (this one's observation is built)
+                    s["bridged"] = s["point"]
                 if node != cur:
                     break
                 if view.step < s["until"]:
@@ -338,6 +351,17 @@ def meeting_point(g: CombinedGraph, rec, now: int, tried: list, near: float, spe
     early = ok & (t_me <= t_k)
     j = int(np.flatnonzero(early)[0]) if early.any() else int(np.flatnonzero(ok)[np.argmin(np.maximum(t_me, t_k)[ok])])
     return (int(chain[j][0]), int(chain[j][1])), now + int(np.ceil(max(t_me[j], t_k[j]))) + HANDOVER_WAIT
+
+
+def disk_mask(free: np.ndarray, xy, radius: float) -> np.ndarray:
+    """Free cells within `radius` of xy (a target for `bridge_to`); the cell itself if free and none is."""
+    h, w = free.shape
+    x, y = int(xy[0]), int(xy[1])
+    r = int(np.ceil(radius))
+    ys, xs = np.ogrid[max(0, y - r):min(h, y + r + 1), max(0, x - r):min(w, x + r + 1)]
+    mask = np.zeros_like(free)
+    mask[ys, xs] = ((xs - x) ** 2 + (ys - y) ** 2 <= radius ** 2) & free[ys, xs]
+    return mask
 
 
 def shared_frontier(view: RobotView, block: int = 40, min_cells: int = 3, most: int = 24) -> list[list[int]]:

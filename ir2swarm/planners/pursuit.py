@@ -258,10 +258,11 @@ def nearest_chain(start: np.ndarray, points: np.ndarray, n: int) -> list[int]:
 
 class PursuitPlanner(GraphPlanner):
     name = "pursuit"
+    DEFAULTS = DEFAULTS  # subclasses extend the knobs
 
     def __init__(self, *args, **kwargs):
         super().__init__(*args, **kwargs)
-        self.knobs = check_params(self.name, self.params, DEFAULTS)
+        self.knobs = check_params(self.name, self.params, self.DEFAULTS)
         self.goal: tuple[int, int] | None = None
         self.mode = EXPLORE
         self.pursuit: dict | None = None  # {"k", "phase", "steps", "rec_step", "path", "idx"}
@@ -373,6 +374,10 @@ class PursuitPlanner(GraphPlanner):
             d = np.hypot(*np.moveaxis(a[None] + t[..., None] * ab[None] - pts[:, None, :], -1, 0)).min(1)
             out |= d <= self.knobs["seen_radius"]
         return out
+
+    def viewpoint_weights(self, view: RobotView, vxy: np.ndarray) -> np.ndarray:
+        """Extra per-viewpoint score factors (1 here; the privileged oracle discounts some)."""
+        return np.ones(len(vxy))
 
     def scores(self, cost: np.ndarray, counts: np.ndarray, claimed: np.ndarray, rivals: np.ndarray) -> np.ndarray:
         """Cluster scores per team row: frontier cells per path cost, discounted where an absent
@@ -630,6 +635,7 @@ class PursuitPlanner(GraphPlanner):
         seen = self.seen_by_absent(view, vxy.astype(float)) if absent else np.zeros(len(vp), bool)
         S[:, seen] *= k_["seen_discount"]  # an absent teammate has most likely seen these since contact
         S[me, np.isin(g.ids[vp], self.visited_ids())] *= 0.01  # standing again where we sensed: no news
+        S *= self.viewpoint_weights(view, vxy)[None, :]
         for row, r in enumerate(team):
             intent = {} if r == self.robot_id else (view.teammates[r].intent or {})
             mode = self.mode if r == self.robot_id else intent.get("mode")

@@ -60,10 +60,10 @@ def register(subparsers) -> None:
 
 
 def launch_command(args: argparse.Namespace) -> int:
-    from ir2swarm.planners import REGISTRY
+    from ir2swarm.planners import ROBOT_PLANNERS
 
-    if args.planner not in REGISTRY:
-        raise ConfigError(f"--planner: unknown planner {args.planner!r} (available: {', '.join(sorted(REGISTRY))})")
+    if args.planner not in ROBOT_PLANNERS:
+        raise ConfigError(f"--planner: unknown planner {args.planner!r} (available: {', '.join(sorted(ROBOT_PLANNERS))})")
     overrides = {"sim": {k: v for k, v in (("n_robots", args.robots), ("max_steps", args.max_steps)) if v is not None}}
     cfg = load_config(args.config, {k: v for k, v in overrides.items() if v})
     if args.secure and args.connect:

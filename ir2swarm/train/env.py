@@ -72,7 +72,7 @@ class SwarmEnv:
 
     def observe(self) -> list[Prepared | None]:
         """Swap graphs over live links, then build every robot's observation (and teacher labels)."""
-        self.views = views(self.sim, self.info)
+        self.views = views(self.sim, self.info, privileged=bool(self.teachers) and self.teachers[0].privileged)
         self.teacher_decisions: list[Decision] = []
         self.labels: list[int] = []
         if not self.teachers:
