@@ -236,11 +236,19 @@ def test_ir2_handover_takes_a_finished_robot_to_meet_an_owed_teammate_and_waits_
     assert sorted(p.closed_slots(prep) + [slot]) == list(np.flatnonzero(prep.obs.neighbor_mask))
     prep = prep_at(p, (200, 13), 10, record(5))
     assert prep.handover_slot == 0  # there first: wait for k
-    assert p._handed[1]["until"] == 5 + 19 + 10
+    assert p._handed[1]["until"] == 5 + 19 + 10  # HANDOVER_WAIT past k's arrival
     prep = prep_at(p, (200, 13), 34, record(5))  # k never came: on toward where it was heard
     assert prep.handover_slot > 0 and prep.graph.xy[prep.obs.neighbor_indices[prep.handover_slot], 0] > 200
     prep = prep_at(p, (200, 13), 35, record(35))  # fresher news of k: plan afresh (x=200 again: wait)
     assert prep.handover_slot == 0
+
+    # stale news (k was due at x=200 at step 24, now is 60): go there, but do not wait past arrival
+    # unless told to (`handover_late_wait`; we get there in 5 steps at 10 cells a step)
+    for late_wait in (10, 0):
+        q = make_planner("ir2", 0, 2, b.shape, {"checkpoint": "unused", "map_surplus": "off",
+                                                 "handover_late_wait": late_wait})
+        prep_at(q, (150, 13), 60, record(5))
+        assert q._handed[1]["point"] == (200, 13) and q._handed[1]["until"] == 60 + 5 + late_wait
 
 
 @pytest.mark.parametrize("bridge", [True, False])

@@ -89,6 +89,14 @@ DEFAULTS = {
     # "waited" at its node nearest the point, up to 200 cells away (hybrid map 7 of eval seed 2:
     # a finished robot waited there for the last 30 steps of a 186-step episode).
     "handover_bridge": True,
+    # Steps a handover waits at a meeting point the teammate was due at already (stale news: it
+    # has most likely passed). Waiting HANDOVER_WAIT there as when early (10, until session 15)
+    # made a finished robot walk a 90-step-old record's way at 10 idle steps per point, and the
+    # episode ran out (hybrid map 64 of eval seed 2). Eval seed 1, 30 maps, shipped soup (S % / D):
+    # 10: hybrid 100 / 1221, corridor 96.7 / 3321; 0: 100 / 1216, 96.7 / 3315 (two maps changed
+    # on each). Tried and dropped: cycling the way again once every point was tried (no change),
+    # heading for the way's far end when the teammate is past every point (corridor 93.3 / 3349).
+    "handover_late_wait": 0,
 }
 
 
@@ -220,7 +228,8 @@ class IR2Planner(GraphPlanner):
                 s = self._handed[k] = {"step": rec.step, "tried": [], "point": None, "until": 0}
             for _ in range(4):
                 if s["point"] is None:
-                    s["point"], s["until"] = meeting_point(g, rec, view.step, s["tried"], near, speed, d_me)
+                    s["point"], s["until"] = meeting_point(g, rec, view.step, s["tried"], near, speed, d_me,
+                                                                 self.knobs["handover_late_wait"])
                     if s["point"] is None:
                         break
                 node = reachable_nearest(g, d_me, s["point"])
@@ -328,9 +337,11 @@ class IR2Planner(GraphPlanner):
 HANDOVER_WAIT = 10  # steps a robot waits at a meeting point past the teammate's expected arrival
 
 
-def meeting_point(g: CombinedGraph, rec, now: int, tried: list, near: float, speed: float, d_me: np.ndarray):
+def meeting_point(g: CombinedGraph, rec, now: int, tried: list, near: float, speed: float, d_me: np.ndarray,
+                  late_wait: int = HANDOVER_WAIT):
     """Where to meet teammate k (its record `rec`) to hand it our map, and the step to wait there
-    until: k is predicted to walk from where it was heard, by the goal it shared, through the
+    until (HANDOVER_WAIT past both arrivals where we are there first, `late_wait` where k was due
+    already): k is predicted to walk from where it was heard, by the goal it shared, through the
     frontier it shared (nearest first; it must see all of it to finish), at our own speed. The
     first point we reach before k, else the one where we both can be soonest. (None, 0) once every
     point has been tried since this record."""
@@ -350,7 +361,9 @@ def meeting_point(g: CombinedGraph, rec, now: int, tried: list, near: float, spe
         return None, 0
     early = ok & (t_me <= t_k)
     j = int(np.flatnonzero(early)[0]) if early.any() else int(np.flatnonzero(ok)[np.argmin(np.maximum(t_me, t_k)[ok])])
-    return (int(chain[j][0]), int(chain[j][1])), now + int(np.ceil(max(t_me[j], t_k[j]))) + HANDOVER_WAIT
+    # there before k: wait for it; k due there already (stale news): wait `late_wait` only
+    wait = HANDOVER_WAIT if t_me[j] <= t_k[j] else late_wait
+    return (int(chain[j][0]), int(chain[j][1])), now + int(np.ceil(max(t_me[j], t_k[j]))) + wait
 
 
 def disk_mask(free: np.ndarray, xy, radius: float) -> np.ndarray:
