@@ -21,7 +21,7 @@ import zenoh
 from ir2swarm import wire
 from ir2swarm.belief import Belief
 from ir2swarm.eval.episode import team_planner
-from ir2swarm.planners import ROBOT_PLANNERS
+from ir2swarm.planners import ROBOT_PLANNERS, check_robot_planner
 from ir2swarm.planners.base import RobotView
 from ir2swarm.runtime import process, validate
 from ir2swarm.runtime.defaults import DEFAULT_PLANNER
@@ -66,9 +66,7 @@ def main(argv: list[str] | None = None, parent_pid: int | None = None) -> int:
 class Agent:
     def __init__(self, args: argparse.Namespace):
         self.cfg = process.load_run_config(args, {"runtime": {"lockstep": False}} if args.realtime else None)
-        if args.planner not in ROBOT_PLANNERS:
-            raise process.ConfigError(f"--planner: unknown planner {args.planner!r} "
-                                      f"(available: {', '.join(sorted(ROBOT_PLANNERS))})")
+        check_robot_planner(args.planner)
         if args.id < 0:
             raise process.ConfigError(f"--id: must be >= 0, got {args.id}")
         self.id = args.id

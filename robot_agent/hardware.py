@@ -36,7 +36,7 @@ import numpy as np
 from ir2swarm import wire
 from ir2swarm.belief import FREE, OCCUPIED, UNKNOWN, Belief, BeliefDelta, encode_delta
 from ir2swarm.config import ConfigError, from_dict, read_yaml_mapping
-from ir2swarm.planners import ROBOT_PLANNERS, make_planner
+from ir2swarm.planners import ROBOT_PLANNERS, check_robot_planner, make_planner
 from ir2swarm.planners.base import RobotView
 from ir2swarm.runtime import process
 from ir2swarm.runtime.defaults import DEFAULT_PLANNER
@@ -147,8 +147,7 @@ def check_hardware_config(cfg: HardwareConfig) -> None:
         raise ConfigError(f"map.origin: expected [x, y] in metres, got {m.origin}")
     if not 1 <= m.occupied_from <= 100:
         raise ConfigError(f"map.occupied_from: must be in 1..100, got {m.occupied_from}")
-    if cfg.planner.name not in ROBOT_PLANNERS:
-        raise ConfigError(f"planner.name: unknown planner {cfg.planner.name!r} (available: {', '.join(sorted(ROBOT_PLANNERS))})")
+    check_robot_planner(cfg.planner.name, "planner.name")
     positive = ("goal_reached_m", "goal_timeout_s", "share_every_s", "link_timeout_s", "step_s", "sensor_range_m")
     for name in positive:
         if not getattr(d, name) > 0:

@@ -66,6 +66,10 @@ def test_robot_processes_refuse_privileged_planners():
     assert "pursuit-oracle" in PRIVILEGED and "pursuit-oracle" not in ROBOT_PLANNERS
     from ir2swarm.runtime.launch import launch_command
 
-    args = argparse.Namespace(planner="pursuit-oracle")
-    with pytest.raises(ConfigError, match="unknown planner 'pursuit-oracle'"):
-        launch_command(args)
+    from ir2swarm.planners import check_robot_planner
+
+    with pytest.raises(ConfigError, match="--planner: 'pursuit-oracle' reads the whole team's merged map"):
+        launch_command(argparse.Namespace(planner="pursuit-oracle"))
+    with pytest.raises(ConfigError, match="planner.name: unknown planner 'pursuit-orakel'"):
+        check_robot_planner("pursuit-orakel", "planner.name")
+    check_robot_planner("pursuit")  # fine

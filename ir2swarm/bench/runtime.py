@@ -312,13 +312,12 @@ def run_runtime_bench(json_path: str | None = None, robots: list[int] | None = N
     from ir2swarm.maps import generate
     from ir2swarm.maps.io import save_png
     from ir2swarm.config import ConfigError
-    from ir2swarm.planners import ROBOT_PLANNERS
+    from ir2swarm.planners import check_robot_planner
 
     sizes = list(robots or SIZES)
     if any(n < 1 for n in sizes):
         raise ConfigError(f"--robots: need at least one robot, got {sizes}")
-    if planner not in ROBOT_PLANNERS:
-        raise ConfigError(f"--planner: unknown planner {planner!r} (available: {', '.join(sorted(ROBOT_PLANNERS))})")
+    check_robot_planner(planner)
     cores = os.cpu_count() or 1
     results: dict = {"scenario": {"map": "hybrid 500x500 (generated)", "steps": steps, "planner": planner,
                                   "seed": seed, "cores": cores, "load_before": os.getloadavg()}}

@@ -22,6 +22,17 @@ PRIVILEGED = frozenset({"pursuit-oracle"})
 ROBOT_PLANNERS = {name: path for name, path in REGISTRY.items() if name not in PRIVILEGED}
 
 
+def check_robot_planner(name: str, key: str = "--planner") -> None:
+    """A ConfigError naming `key` unless a robot can run planner `name` (registered, not privileged)."""
+    from ir2swarm.config import ConfigError
+
+    if name in PRIVILEGED:
+        raise ConfigError(f"{key}: {name!r} reads the whole team's merged map, which no robot has: it is a "
+                          f"training teacher and evaluation reference (ir2swarm train / eval) only")
+    if name not in ROBOT_PLANNERS:
+        raise ConfigError(f"{key}: unknown planner {name!r} (available: {', '.join(sorted(ROBOT_PLANNERS))})")
+
+
 def planner_class(name: str) -> type[Planner]:
     if name not in REGISTRY:
         from ir2swarm.config import ConfigError
@@ -43,4 +54,4 @@ def make_planner(name: str, robot_id: int, n_robots: int, map_shape, params: dic
     return planner_class(name)(robot_id, n_robots, map_shape, params or {}, rng, graph=graph or {})
 
 
-__all__ = ["Decision", "Planner", "RobotView", "REGISTRY", "PRIVILEGED", "ROBOT_PLANNERS", "make_planner", "planner_class", "planner_defaults"]
+__all__ = ["Decision", "Planner", "RobotView", "REGISTRY", "PRIVILEGED", "ROBOT_PLANNERS", "check_robot_planner", "make_planner", "planner_class", "planner_defaults"]

@@ -60,10 +60,9 @@ def register(subparsers) -> None:
 
 
 def launch_command(args: argparse.Namespace) -> int:
-    from ir2swarm.planners import ROBOT_PLANNERS
+    from ir2swarm.planners import check_robot_planner
 
-    if args.planner not in ROBOT_PLANNERS:
-        raise ConfigError(f"--planner: unknown planner {args.planner!r} (available: {', '.join(sorted(ROBOT_PLANNERS))})")
+    check_robot_planner(args.planner)
     overrides = {"sim": {k: v for k, v in (("n_robots", args.robots), ("max_steps", args.max_steps)) if v is not None}}
     cfg = load_config(args.config, {k: v for k, v in overrides.items() if v})
     if args.secure and args.connect:
