@@ -154,6 +154,15 @@ def frontier_of(grid: np.ndarray) -> np.ndarray:
     return cv2.bitwise_and(cv2.compare(grid, FREE, cv2.CMP_EQ), near_unknown).astype(bool)
 
 
+def merged_frontier(grids: list[np.ndarray]) -> np.ndarray:
+    """Frontier mask of the merge of several belief grids (a team's map, e.g. for a privileged
+    teacher or a team reward)."""
+    merged = grids[0].copy()
+    for g in grids[1:]:
+        np.maximum(merged, g, out=merged)
+    return frontier_of(merged)
+
+
 def merge_grids(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """The merged state of two belief grids (pure; for tests and one-off merges)."""
     return np.maximum(a, b)

@@ -7,14 +7,16 @@ import json
 import os
 import sys
 import tempfile
+import typing
 from pathlib import Path
 
 from ir2swarm.cliargs import (existing_dir, existing_file, non_negative_int, output_file, png_file,
                               positive_float, positive_int)
-from ir2swarm.config import Config, load_config
+from ir2swarm.config import Config, EvalConfig, load_config
 from ir2swarm.maps import KINDS
 
-PLANNERS = ("nearest", "pursuit", "preplanned", "ir2", "pursuit-oracle")  # the last is privileged: a reference
+# eval.planner's choices (pursuit-oracle is privileged: a reference, not a baseline)
+PLANNERS = typing.get_args(typing.get_type_hints(EvalConfig)["planner"])
 
 
 def _overrides(args: argparse.Namespace) -> dict:

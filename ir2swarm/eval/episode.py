@@ -8,7 +8,7 @@ from typing import Callable
 
 import numpy as np
 
-from ir2swarm.belief import frontier_of
+from ir2swarm.belief import merged_frontier
 from ir2swarm.config import Config, planner_params
 from ir2swarm.eval.floor import distance_floor
 from ir2swarm.maps import GroundTruth
@@ -20,12 +20,7 @@ from ir2swarm.sim import Simulator, StepInfo
 def views(sim: Simulator, info: StepInfo, privileged: bool = False) -> list[RobotView]:
     """Every robot's view; `privileged` adds the team's merged frontier (for oracle planners)."""
     comp_of = {m: comp for comp in info.components for m in comp}
-    team_frontier = None
-    if privileged:
-        merged = sim.robots[0].belief.grid.copy()
-        for r in sim.robots[1:]:
-            np.maximum(merged, r.belief.grid, out=merged)
-        team_frontier = frontier_of(merged)
+    team_frontier = merged_frontier([r.belief.grid for r in sim.robots]) if privileged else None
     return [
         RobotView(r.id, len(sim.robots), sim.step_count, r.position.copy(), r.belief, r.teammates,
                   [m for m in comp_of[r.id] if m != r.id], r.distance, float(sim.cfg.sensor_range), team_frontier)

@@ -367,7 +367,7 @@ def meeting_point(g: CombinedGraph, rec, now: int, tried: list, near: float, spe
 
 
 def disk_mask(free: np.ndarray, xy, radius: float) -> np.ndarray:
-    """Free cells within `radius` of xy (a target for `bridge_to`); the cell itself if free and none is."""
+    """bool mask of the free cells within `radius` of xy (a target for `bridge_to`)."""
     h, w = free.shape
     x, y = int(xy[0]), int(xy[1])
     r = int(np.ceil(radius))

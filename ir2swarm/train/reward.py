@@ -17,7 +17,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ir2swarm.belief import frontier_of
+from ir2swarm.belief import merged_frontier
 
 
 @dataclass
@@ -31,10 +31,7 @@ class RewardConfig:
 
 def pooled_frontier(grids: list[np.ndarray], pool: int) -> np.ndarray:
     """Frontier of the merged grids, one point per pool x pool block: bool [ceil(H/p), ceil(W/p)]."""
-    merged = grids[0].copy()
-    for g in grids[1:]:
-        np.maximum(merged, g, out=merged)
-    f = frontier_of(merged)
+    f = merged_frontier(grids)
     h, w = f.shape
     ph, pw = -(-h // pool), -(-w // pool)
     padded = np.zeros((ph * pool, pw * pool), dtype=bool)
