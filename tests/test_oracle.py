@@ -46,6 +46,9 @@ def test_viewpoints_explored_by_the_team_are_discounted_and_pursuit_without_the_
     view = argparse.Namespace(team_frontier=team)
     assert p.viewpoint_weights(view, vxy).tolist() == [0.1, 1.0, 0.1]
     assert p.viewpoint_weights(argparse.Namespace(team_frontier=None), vxy).tolist() == [1.0, 1.0, 1.0]
+    moved = np.zeros(shape, bool)
+    moved[40, 100] = True  # the next step's frontier (a new array): near the third viewpoint only
+    assert p.viewpoint_weights(argparse.Namespace(team_frontier=moved), vxy).tolist() == [0.1, 0.1, 1.0]
     with pytest.raises(ConfigError, match="planner.oracle_radiu"):
         make_planner("pursuit-oracle", 0, 2, shape, {"oracle_radiu": 3.0})
 

@@ -33,6 +33,19 @@ DEFAULTS = {
 }
 
 
+_last_distance: tuple[np.ndarray, np.ndarray] | None = None  # (team frontier, its distance map)
+
+
+def team_frontier_distance(team_frontier: np.ndarray) -> np.ndarray:
+    """Distance (cells) from every cell to the nearest team-frontier cell. Every robot's view of a
+    step holds the same frontier array, so the transform (~7 ms on 1000x1000) runs once a step."""
+    global _last_distance
+    if _last_distance is None or _last_distance[0] is not team_frontier:
+        # zeros of the source image are the frontier cells
+        _last_distance = (team_frontier, cv2.distanceTransform((~team_frontier).astype(np.uint8), cv2.DIST_L2, 3))
+    return _last_distance[1]
+
+
 class OraclePursuitPlanner(PursuitPlanner):
     name = "pursuit-oracle"
     privileged = True
@@ -42,8 +55,7 @@ class OraclePursuitPlanner(PursuitPlanner):
         w = np.ones(len(vxy))
         if view.team_frontier is None or len(vxy) == 0:
             return w
-        # distance from every cell to the nearest team-frontier cell (zeros of the source image)
-        dist = cv2.distanceTransform((~view.team_frontier).astype(np.uint8), cv2.DIST_L2, 3)
+        dist = team_frontier_distance(view.team_frontier)
         xy = np.asarray(vxy, int)
         w[dist[xy[:, 1], xy[:, 0]] > self.knobs["oracle_radius"]] = self.knobs["oracle_discount"]
         return w
