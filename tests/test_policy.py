@@ -150,6 +150,32 @@ def test_path_features_follow_the_graph_not_the_straight_line():
     assert g.features[0, 0] == 0 and g.features[1, 0] == 0.0 + feats[1, 0] - feats[0, 0]
 
 
+def test_far_frontier_still_has_a_direction():
+    """A robot whose only utility is beyond PATH_CLIP must still see which neighbour leads to it
+    (clipped, every node read PATH_CLIP and a corridor robot paced for 90 steps)."""
+    from ir2swarm.observation import FEATURES, Observation
+    from ir2swarm.policy.batch import FAR_FRONTIER, PATH_CLIP, PATH_SCALE, from_observation
+
+    n = 16  # a chain 0 - 1 - ... - 15, 100 cells apart; utility only at the far end
+    xy = np.stack([np.arange(n) * 100, np.zeros(n)], axis=1).astype(int)
+    adj = np.eye(n, dtype=bool)
+    for a in range(n - 1):
+        adj[a, a + 1] = adj[a + 1, a] = True
+    feats = np.zeros((n, len(FEATURES)), np.float32)
+    feats[n - 1, 2] = 0.5
+    for current, ahead, behind in ((1, 2, 0), (12, 13, 11)):
+        slots = np.array([current, ahead, behind])
+        obs = Observation(np.arange(n), xy, feats, adj, current, slots, slots >= 0)
+        to_frontier = from_observation(obs).features[:, 7]
+        true = (n - 1 - np.arange(n)) * 100 / PATH_SCALE
+        if true[current] > FAR_FRONTIER:  # far: shifted so the robot reads FAR_FRONTIER, spacing kept
+            assert to_frontier[current] == pytest.approx(FAR_FRONTIER)
+            assert to_frontier[ahead] < to_frontier[current] < to_frontier[behind] < PATH_CLIP
+            assert to_frontier[behind] - to_frontier[ahead] == pytest.approx(2.0)
+        else:  # near: the true distances, unchanged
+            assert to_frontier[[current, ahead, behind]] == pytest.approx(true[[current, ahead, behind]])
+        assert to_frontier[n - 1] == 0
+
 def test_goal_features_follow_the_paper_and_path_features_and_old_models_ignore_them():
     from ir2swarm.observation import FEATURES, Observation
     from ir2swarm.policy.batch import INPUT_FEATURES, from_observation

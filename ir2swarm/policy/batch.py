@@ -11,7 +11,8 @@ features derived from the same observation, its graph and utilities (`INPUT_FEAT
 the paper's six and the observation's goal features):
   path_from_robot   shortest-path length along the graph from the robot's node, / PATH_SCALE
   path_to_frontier  shortest-path length to the nearest node with utility > 0, / PATH_SCALE
-(both clipped at PATH_CLIP; unreachable = PATH_CLIP). Attention layers only pass information a few
+(both clipped at PATH_CLIP; unreachable = PATH_CLIP; a robot farther than FAR_FRONTIER from the
+nearest utility reads path_to_frontier shifted so its own node sits at FAR_FRONTIER). Attention layers only pass information a few
 graph hops; these carry the whole graph's distances to every node, so the pointer can tell which
 neighbour leads toward far frontiers once the robot's surroundings are explored (without them the
 small network trained here stood still in explored rooms: 83-161 of 196 steps on a hybrid map).
@@ -37,6 +38,13 @@ GOAL_FEATURES = FEATURES[6:]  # goal_lower, goal_higher, own_goal
 INPUT_FEATURES = PAPER_FEATURES + PATH_FEATURES + GOAL_FEATURES
 PATH_SCALE = 100.0  # cells
 PATH_CLIP = 10.0
+# path_to_frontier as read from a robot whose nearest utility is farther than this (in PATH_SCALE
+# units): every node's value is lowered by the same amount so the robot's node reads FAR_FRONTIER.
+# Clipped, every node of such a graph read PATH_CLIP and no neighbour looked closer to the
+# frontier: on corridor mazes (remaining frontier 1200-1400 cells of path away) the policy paced
+# between the same nodes for the last 90 steps (eval seed 3, map 90: D 7226 at 62.8 % explored;
+# shifted, success in 131 steps). Below PATH_CLIP with room for a long edge on either side.
+FAR_FRONTIER = 7.0
 
 
 @dataclass
@@ -87,6 +95,9 @@ def path_features(obs: Observation, rows: np.ndarray, cols: np.ndarray) -> np.nd
     if len(sources):
         out[:, 1] = dijkstra(graph, directed=False, indices=sources, min_only=True)
     out /= PATH_SCALE
+    here = out[int(obs.current_index), 1]
+    if np.isfinite(here) and here > FAR_FRONTIER:  # relative distances, not a wall of PATH_CLIP
+        out[:, 1] = np.maximum(out[:, 1] - (here - FAR_FRONTIER), 0.0)
     out[~np.isfinite(out)] = PATH_CLIP
     return np.minimum(out, PATH_CLIP)
 
