@@ -176,6 +176,7 @@ def test_far_frontier_still_has_a_direction():
             assert to_frontier[[current, ahead, behind]] == pytest.approx(true[[current, ahead, behind]])
         assert to_frontier[n - 1] == 0
 
+
 def test_goal_features_follow_the_paper_and_path_features_and_old_models_ignore_them():
     from ir2swarm.observation import FEATURES, Observation
     from ir2swarm.policy.batch import INPUT_FEATURES, from_observation

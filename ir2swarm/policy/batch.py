@@ -12,10 +12,11 @@ the paper's six and the observation's goal features):
   path_from_robot   shortest-path length along the graph from the robot's node, / PATH_SCALE
   path_to_frontier  shortest-path length to the nearest node with utility > 0, / PATH_SCALE
 (both clipped at PATH_CLIP; unreachable = PATH_CLIP; a robot farther than FAR_FRONTIER from the
-nearest utility reads path_to_frontier shifted so its own node sits at FAR_FRONTIER). Attention layers only pass information a few
-graph hops; these carry the whole graph's distances to every node, so the pointer can tell which
-neighbour leads toward far frontiers once the robot's surroundings are explored (without them the
-small network trained here stood still in explored rooms: 83-161 of 196 steps on a hybrid map).
+nearest utility reads path_to_frontier shifted so its own node sits at FAR_FRONTIER). Attention
+layers only pass information a few graph hops; these carry the whole graph's distances to every
+node, so the pointer can tell which neighbour leads toward far frontiers once the robot's
+surroundings are explored (without them the small network trained here stood still in explored
+rooms: 83-161 of 196 steps on a hybrid map).
 """
 
 from __future__ import annotations
