@@ -9,6 +9,7 @@ import os
 import signal
 import subprocess
 import sys
+import textwrap
 import time
 from pathlib import Path
 
@@ -120,6 +121,14 @@ def run_factory(tmp_path, setup):
     yield make
     for r in runs:
         r.close()
+
+
+def child_logs(run_dir: Path, summary: dict) -> str:
+    """Exit codes and each process log's last lines: which child held a stop up, and where."""
+    tails = [f"exit codes: {summary.get('exit_codes')}"]
+    for path in sorted(run_dir.glob("*.log")):
+        tails.append(f"--- {path.name}:\n" + "\n".join(path.read_text(errors="replace").splitlines()[-40:]))
+    return "\n".join(tails)
 
 
 def no_survivors(pids) -> None:
@@ -286,7 +295,7 @@ def test_ctrl_c_stops_launch_at_once_and_view_merges_the_recordings(run_factory)
     # ~1.2 s here; slack for a loaded CI box. Twice in ~25 runs (session 16) it took 20.8 s (twice
     # runtime.grace: probably a child that outlived SIGINT and SIGTERM until killed) and ~25 s,
     # cause not caught; the output below should say which process held it up
-    assert took < 4.0, f"launch took {took:.1f} s to stop:\n{out[-3000:]}"
+    assert took < 4.0, f"launch took {took:.1f} s to stop:\n{out[-3000:]}\n{child_logs(run.dir, summary)}"
     assert summary["interrupted"] is True and summary["reason"] == "interrupted"
     no_survivors([p["pid"] for p in run.processes()["processes"]])
     assert not (run.dir / "recording.rrd").exists()  # merging is left to the viewer command
@@ -297,3 +306,29 @@ def test_ctrl_c_stops_launch_at_once_and_view_merges_the_recordings(run_factory)
     from ir2swarm.recording import verify_recording
 
     verify_recording(run.dir / "recording.rrd")
+
+
+def test_a_process_stuck_after_its_stop_signal_exits_hard_and_says_where():
+    # what every runtime process runs (ir2swarm.runtime.process), hung in its cleanup after SIGTERM
+    code = textwrap.dedent("""
+        import time
+        from ir2swarm.runtime import process
+        process.HARD_EXIT_S = 0.5
+        process.install_stop_handlers()
+        print("ready", flush=True)
+        while not process.stop_requested():
+            time.sleep(0.01)
+        def stuck_in_final_flush():
+            time.sleep(60)
+        stuck_in_final_flush()
+    """)
+    proc = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        assert proc.stdout.readline().strip() == "ready"
+        proc.send_signal(signal.SIGTERM)
+        _out, err = proc.communicate(timeout=30)
+    finally:
+        proc.kill()
+        proc.wait(5)
+    assert proc.returncode == 1, err
+    assert "exiting hard" in err and "stuck_in_final_flush" in err, err

@@ -326,20 +326,29 @@ class Launch:
         deadline = time.monotonic() + grace
         for p in self.children.values():
             p.join(max(0.0, deadline - time.monotonic()))
+        late = [name for name, p in self.named_children() if p.is_alive()]
+        if late:  # say who held the stop up: the user waits on it, and a test shows it
+            print(f"\nwarning: {', '.join(late)} still running {grace:.0f} s after the stop; terminating",
+                  file=sys.stderr)
         for p in self.children.values():
             if p.is_alive():
                 p.terminate()
         deadline = time.monotonic() + grace
         for p in self.children.values():
             p.join(max(0.0, deadline - time.monotonic()))
+        stuck = [name for name, p in self.named_children() if p.is_alive()]
+        if stuck:
+            print(f"warning: {', '.join(stuck)} ignored SIGTERM for {grace:.0f} s; killing", file=sys.stderr)
         for p in self.children.values():
             if p.is_alive():
                 p.kill()
                 p.join(2.0)
 
+    def named_children(self):
+        return [(f"{r}-{i}" if r == "robot" else r, p) for (r, i), p in self.children.items()]
+
     def children_info(self) -> dict:
-        return {f"{r}-{i}" if r == "robot" else r: {"pid": p.pid, "exitcode": p.exitcode}
-                for (r, i), p in self.children.items()}
+        return {name: {"pid": p.pid, "exitcode": p.exitcode} for name, p in self.named_children()}
 
     def merge_recordings(self) -> None:
         files = sorted(str(f) for f in self.run_dir.glob("*.rrd") if f.name != "recording.rrd")

@@ -26,8 +26,28 @@ def stop_requested() -> bool:
     return _stop.is_set()
 
 
+# A stopping process that is still alive this long after SIGTERM / SIGINT dumps every thread's
+# stack to its log and exits hard: a hang in a final flush or session close must neither hold up
+# `launch` until it kills (twice `runtime.grace`, 20 s) nor leave no trace of where it hung.
+HARD_EXIT_S = 8.0
+_watchdog: list[threading.Thread] = []
+
+
 def request_stop(*_args) -> None:
     _stop.set()
+    if not _watchdog:
+        _watchdog.append(threading.Thread(target=_exit_if_stuck, name="stop-watchdog", daemon=True))
+        _watchdog[0].start()
+
+
+def _exit_if_stuck() -> None:
+    time.sleep(HARD_EXIT_S)
+    import faulthandler
+
+    print(f"{time.strftime('%H:%M:%S')} still running {HARD_EXIT_S:.0f} s after the stop signal; "
+          "exiting hard. Where every thread was:", file=sys.stderr, flush=True)
+    faulthandler.dump_traceback(file=sys.stderr, all_threads=True)
+    os._exit(1)
 
 
 def install_stop_handlers(parent_pid: int | None = None) -> None:
