@@ -9,7 +9,6 @@ import os
 import signal
 import subprocess
 import sys
-import textwrap
 import time
 from pathlib import Path
 
@@ -308,27 +307,42 @@ def test_ctrl_c_stops_launch_at_once_and_view_merges_the_recordings(run_factory)
     verify_recording(run.dir / "recording.rrd")
 
 
-def test_a_process_stuck_after_its_stop_signal_exits_hard_and_says_where():
-    # what every runtime process runs (ir2swarm.runtime.process), hung in its cleanup after SIGTERM
-    code = textwrap.dedent("""
-        import time
-        from ir2swarm.runtime import process
-        process.HARD_EXIT_S = 0.5
-        process.install_stop_handlers()
-        print("ready", flush=True)
-        while not process.stop_requested():
-            time.sleep(0.01)
-        def stuck_in_final_flush():
-            time.sleep(60)
-        stuck_in_final_flush()
-    """)
+
+STUCK_IN_CLEANUP = """
+def stuck_in_final_flush():
+    time.sleep(60)
+while not process.stop_requested():
+    time.sleep(0.01)
+stuck_in_final_flush()
+"""
+# a native call that never returns (as a Zenoh or Rerun call can): it retries on EINTR, so
+# Python's own signal handler never runs in the main thread
+STUCK_IN_NATIVE_CALL = """
+libc = ctypes.CDLL(None)  # a CDLL call releases the GIL, as Zenoh's and Rerun's calls do
+libc.PyThread_allocate_lock.restype = ctypes.c_void_p
+libc.PyThread_acquire_lock.argtypes = [ctypes.c_void_p, ctypes.c_int]
+lock = libc.PyThread_allocate_lock()
+libc.PyThread_acquire_lock(lock, 1)
+def stuck_in_native_wait():
+    libc.PyThread_acquire_lock(lock, 1)
+stuck_in_native_wait()
+"""
+
+
+@pytest.mark.parametrize("where, body", [("stuck_in_final_flush", STUCK_IN_CLEANUP),
+                                         ("stuck_in_native_wait", STUCK_IN_NATIVE_CALL)])
+def test_a_process_stuck_after_its_stop_signal_exits_hard_and_says_where(where, body):
+    # what every runtime process runs (ir2swarm.runtime.process), hung after SIGTERM
+    code = ("import ctypes, time\nfrom ir2swarm.runtime import process\nprocess.HARD_EXIT_S = 0.5\n"
+            "process.install_stop_handlers()\nprint('ready', flush=True)\n" + body)
     proc = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
         assert proc.stdout.readline().strip() == "ready"
+        time.sleep(0.2)  # into the stuck call
         proc.send_signal(signal.SIGTERM)
         _out, err = proc.communicate(timeout=30)
     finally:
         proc.kill()
         proc.wait(5)
     assert proc.returncode == 1, err
-    assert "exiting hard" in err and "stuck_in_final_flush" in err, err
+    assert "exiting hard" in err and where in err, err

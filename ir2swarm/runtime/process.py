@@ -10,6 +10,7 @@ import argparse
 import json
 import os
 import signal
+import socket
 import sys
 import threading
 import time
@@ -31,6 +32,7 @@ def stop_requested() -> bool:
 # `launch` until it kills (twice `runtime.grace`, 20 s) nor leave no trace of where it hung.
 HARD_EXIT_S = 8.0
 _watchdog: list[threading.Thread] = []
+_keep: list = []  # the signal socket pair, open for the process's life
 
 
 def request_stop(*_args) -> None:
@@ -55,6 +57,21 @@ def install_stop_handlers(parent_pid: int | None = None) -> None:
     `parent_pid`, so does the parent's death, and a process that then hangs is ended hard."""
     signal.signal(signal.SIGTERM, request_stop)
     signal.signal(signal.SIGINT, request_stop)
+    # Python runs a signal handler in the main thread only, between bytecodes: while that thread is
+    # inside a native call (a Zenoh or Rerun call that does not return) the stop would never be
+    # seen. The C-level handler also writes the signal number to this socket, so a thread sees it.
+    receiver, sender = socket.socketpair()
+    sender.setblocking(False)
+    signal.set_wakeup_fd(sender.fileno(), warn_on_full_buffer=False)
+    _keep.extend([receiver, sender])
+
+    def signal_watch() -> None:
+        stops = {int(signal.SIGTERM), int(signal.SIGINT)}
+        while data := receiver.recv(16):
+            if stops & set(data):
+                request_stop()
+
+    threading.Thread(target=signal_watch, name="signal-watch", daemon=True).start()
     if parent_pid:
         def watch() -> None:
             while not _stop.wait(0.5):
@@ -169,6 +186,9 @@ def child_entry(module: str, argv: list[str], log_path: str, parent_pid: int) ->
     os.close(fd)
     sys.stdout = os.fdopen(1, "w", buffering=1, closefd=False)
     sys.stderr = os.fdopen(2, "w", buffering=1, closefd=False)
+    import faulthandler
+
+    faulthandler.register(signal.SIGUSR1, all_threads=True)  # `kill -USR1 PID`: every stack to the log
     code = importlib.import_module(module).main(argv, parent_pid=parent_pid)
     sys.stdout.flush()
     sys.stderr.flush()
