@@ -276,3 +276,34 @@ def test_ir2_handover_grows_a_way_to_a_meeting_point_its_graph_does_not_reach(br
     free = b.grid == FREE
     m = disk_mask(free, (390, 13), 3.0)
     assert m.any() and not (m & ~free).any() and np.hypot(*(np.argwhere(m)[:, ::-1] - [390, 13]).T).max() <= 3.0
+
+
+def test_ir2_spread_pushes_a_robot_off_the_linked_lower_id_teammate_it_stands_next_to():
+    """Linked robots see one merged graph, and the network followed the robot ahead (session 17).
+    `spread` lowers the logits of slots near a linked lower-id teammate within spread_near; only
+    the higher id gives way, an unlinked or distant teammate changes nothing, 0 turns it off."""
+    b = corridor_belief(length=200, known_to=100, close_left=False)  # frontier at both ends
+    here, mate = np.array([50, 13]), np.array([44, 13])
+
+    def prep_of(robot_id, spread=1.0, connected=(0, 1), mate_xy=mate):
+        p = make_planner("ir2", robot_id, 2, b.shape, {"checkpoint": "unused", "map_surplus": "off", "spread": spread})
+        other = 1 - robot_id
+        rec = {other: TeammateRecord(np.array(mate_xy), 1, 0, {})}
+        v = RobotView(robot_id, 2, 1, here.copy(), b, rec, [m for m in connected if m != robot_id])
+        return p, p.prepare(v)
+
+    p, prep = prep_of(1)
+    pen = prep.spread_penalty
+    nodes = prep.obs.neighbor_indices
+    open_ = np.flatnonzero(prep.obs.neighbor_mask)
+    d = np.hypot(*(prep.graph.xy[nodes[open_]] - mate).T)
+    assert pen is not None and pen[open_].max() > 0
+    assert np.all(np.diff(pen[open_][np.argsort(d)]) <= 1e-9)  # nearer the teammate, larger
+    assert np.allclose(pen[open_], np.clip(1 - d / 30.0, 0, None))
+    assert np.all(pen[~prep.obs.neighbor_mask] == 0)
+    logits = p.allowed(torch.zeros(len(nodes)), prep)
+    assert prep.graph.xy[nodes[int(torch.argmax(logits))], 0] > here[0]  # away from the teammate
+    assert prep_of(0)[1].spread_penalty is None  # the lower id keeps its way
+    assert prep_of(1, connected=(1,))[1].spread_penalty is None  # not linked: its pose is old news
+    assert prep_of(1, mate_xy=(20, 13))[1].spread_penalty is None  # not next to us
+    assert prep_of(1, spread=0.0)[1].spread_penalty is None

@@ -97,6 +97,20 @@ DEFAULTS = {
     # on each). Tried and dropped: cycling the way again once every point was tried (no change),
     # heading for the way's far end when the teammate is past every point (corridor 93.3 / 3349).
     "handover_late_wait": 0,
+    # Spreading out (session 17): a robot within `spread_near` cells of a linked teammate with a
+    # lower id lowers each slot's logit by spread * max(0, 1 - d / spread_radius), d the slot
+    # node's distance to that teammate. Linked robots see one merged graph and the network,
+    # trained on what it could read, followed the robot ahead (herding: 11 % of robot-steps on
+    # hybrid maps against pursuit's 6 %): its goal features, cells within claim_radius of the
+    # teammate's heading, mark every slot of a robot one node behind (flat, so no slot reads as
+    # claimed), while its teacher's labels there avoid the lower id's claimed cluster (agreement
+    # 0.28-0.37 in those states against 0.46-0.55 elsewhere). 0 = off. Chosen on eval seed 1 (30
+    # maps, shipped soup, S % / D): off: hybrid 100 / 1216, corridor 100 / 3261; 1: 100 / 1198,
+    # 100 / 3239; 3: hybrid 100 / 1212. Then, 100 maps each, off -> 1: seed 0 hybrid 1231 -> 1186,
+    # corridor 97 / 3319 -> 95 / 3333; seed 3 hybrid 1220 -> 1178, corridor 92 / 3303 -> 97 / 3307.
+    "spread": 1.0,
+    "spread_radius": 30.0,
+    "spread_near": 15.0,
 }
 
 
@@ -108,6 +122,7 @@ class Prepared:
     belief_version: int = -1  # of the belief this observation was built from
     back_slot: int = -1  # the slot leading straight back that `backtrack` closes now (-1: none)
     handover_slot: int = -1  # the slot `handover` takes now (-1: the policy decides)
+    spread_penalty: np.ndarray | None = None  # [K] subtracted from the logits (`spread`), or None
 
 
 class IR2Planner(GraphPlanner):
@@ -172,7 +187,25 @@ class IR2Planner(GraphPlanner):
         goal = self.goal if own_goal is False else own_goal
         obs = keeper.observation(view, self.obs_params, map_surplus=self.map_surplus, own_goal=goal)
         return Prepared(g, obs, from_observation(obs), view.belief.version, self.back_slot(g, obs, view),
-                        self.handover_slot(g, obs, view))
+                        self.handover_slot(g, obs, view), self.spread_penalty(obs, view))
+
+    def spread_penalty(self, obs: Observation, view: RobotView) -> np.ndarray | None:
+        """[K] logit penalties that push this robot off a linked lower-id teammate it stands next
+        to (`spread`); None when the knob is off or no such teammate is near."""
+        beta = float(self.knobs["spread"])
+        if beta <= 0:
+            return None
+        here = np.asarray(view.position[:2], float)
+        mates = [np.asarray(view.teammates[j].position[:2], float) for j in view.connected
+                 if j < self.robot_id and j in view.teammates]
+        mates = [m for m in mates if np.hypot(*(m - here)) <= float(self.knobs["spread_near"])]
+        if not mates:
+            return None
+        nodes = obs.neighbor_indices
+        xy = obs.node_xy[np.where(nodes >= 0, nodes, 0)].astype(float)
+        d = np.min([np.hypot(*(xy - m).T) for m in mates], axis=0)
+        penalty = beta * np.clip(1.0 - d / float(self.knobs["spread_radius"]), 0.0, None)
+        return np.where(nodes >= 0, penalty, 0.0)
 
     def back_slot(self, g: CombinedGraph, obs: Observation, view: RobotView) -> int:
         """The action slot whose node is where this robot made its previous decision (within half a
@@ -292,7 +325,10 @@ class IR2Planner(GraphPlanner):
         return closed
 
     def allowed(self, logits: torch.Tensor, prep: Prepared) -> torch.Tensor:
-        """logits [K] with the slots this robot may not take now at -inf (`closed_slots`)."""
+        """logits [K] less the `spread` penalties, with the slots this robot may not take now at
+        -inf (`closed_slots`)."""
+        if prep.spread_penalty is not None:
+            logits = logits - torch.as_tensor(prep.spread_penalty, dtype=logits.dtype)
         closed = self.closed_slots(prep)
         if not closed:
             return logits
