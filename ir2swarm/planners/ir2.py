@@ -107,7 +107,8 @@ DEFAULTS = {
     # 0.28-0.37 in those states against 0.46-0.55 elsewhere). 0 = off. Chosen on eval seed 1 (30
     # maps, shipped soup, S % / D): off: hybrid 100 / 1216, corridor 100 / 3261; 1: 100 / 1198,
     # 100 / 3239; 3: hybrid 100 / 1212. Then, 100 maps each, off -> 1: seed 0 hybrid 1231 -> 1186,
-    # corridor 97 / 3319 -> 95 / 3333; seed 3 hybrid 1220 -> 1178, corridor 92 / 3303 -> 97 / 3307.
+    # corridor 97 / 3319 -> 95 / 3333; seed 3 hybrid 1220 -> 1178, corridor 92 / 3303 -> 97 / 3307;
+    # but seed 2 hybrid 1149 -> 1187 and complex (seed 0, 30 maps) 100 / 5170 -> 96.7 / 5354.
     "spread": 1.0,
     "spread_radius": 30.0,
     "spread_near": 15.0,

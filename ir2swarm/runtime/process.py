@@ -35,11 +35,15 @@ _watchdog: list[threading.Thread] = []
 _keep: list = []  # the signal socket pair, open for the process's life
 
 
+_watchdog_lock = threading.Lock()  # the handler and the signal-watch thread may both call request_stop
+
+
 def request_stop(*_args) -> None:
     _stop.set()
-    if not _watchdog:
-        _watchdog.append(threading.Thread(target=_exit_if_stuck, name="stop-watchdog", daemon=True))
-        _watchdog[0].start()
+    with _watchdog_lock:
+        if not _watchdog:
+            _watchdog.append(threading.Thread(target=_exit_if_stuck, name="stop-watchdog", daemon=True))
+            _watchdog[0].start()
 
 
 def _exit_if_stuck() -> None:
