@@ -27,9 +27,9 @@ def stop_requested() -> bool:
     return _stop.is_set()
 
 
-# A stopping process that is still alive this long after SIGTERM / SIGINT dumps every thread's
-# stack to its log and exits hard: a hang in a final flush or session close must neither hold up
-# `launch` until it kills (twice `runtime.grace`, 20 s) nor leave no trace of where it hung.
+# A stopping process still alive this long after SIGTERM / SIGINT / its parent's death dumps
+# every thread's stack to its log and exits hard: a hang in a final flush or session close must
+# neither hold up `launch` until it kills (twice `runtime.grace`, 20 s) nor leave no trace.
 HARD_EXIT_S = 8.0
 _watchdog: list[threading.Thread] = []
 _keep: list = []  # the signal socket pair, open for the process's life
@@ -50,7 +50,7 @@ def _exit_if_stuck() -> None:
     time.sleep(HARD_EXIT_S)
     import faulthandler
 
-    print(f"{time.strftime('%H:%M:%S')} still running {HARD_EXIT_S:.0f} s after the stop signal; "
+    print(f"{time.strftime('%H:%M:%S')} still running {HARD_EXIT_S:.0f} s after its stop (signal or parent gone); "
           "exiting hard. Where every thread was:", file=sys.stderr, flush=True)
     faulthandler.dump_traceback(file=sys.stderr, all_threads=True)
     os._exit(1)
@@ -80,9 +80,7 @@ def install_stop_handlers(parent_pid: int | None = None) -> None:
         def watch() -> None:
             while not _stop.wait(0.5):
                 if os.getppid() != parent_pid:
-                    _stop.set()
-            time.sleep(10.0)  # a clean exit takes well under this; then nothing may linger
-            os._exit(1)
+                    request_stop()  # and, like a signal, ended hard if the exit then hangs
 
         threading.Thread(target=watch, name="parent-watch", daemon=True).start()
 
