@@ -4,6 +4,7 @@ whole process group is killed afterwards, so nothing hangs or lingers."""
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import signal
@@ -344,3 +345,29 @@ def test_a_process_stuck_after_its_stop_signal_exits_hard_and_says_where(where, 
         proc.wait(5)
     assert proc.returncode == 1, err
     assert "exiting hard" in err and where in err, err
+
+
+def test_a_burst_of_stop_signals_still_ends_in_a_clean_exit():
+    # Ctrl-C reaches every process of the terminal's group and launch then sends SIGTERM too: a
+    # signal landing while an earlier handler runs once deadlocked that handler (on a lock it
+    # held itself) until the hard exit, and one landing during interpreter shutdown killed it
+    code = ("import time\nfrom ir2swarm.runtime import process\nprocess.HARD_EXIT_S = 5\n"
+            "process.install_stop_handlers()\nprint('ready', flush=True)\n"
+            "while not process.stop_requested():\n    time.sleep(0.001)\nprint('stopped cleanly', flush=True)\n")
+    procs = [subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+             for _ in range(4)]
+    try:
+        for proc in procs:
+            assert proc.stdout.readline().strip() == "ready"
+        for k in range(300):
+            for proc in procs:
+                if proc.poll() is None:
+                    with contextlib.suppress(ProcessLookupError):
+                        proc.send_signal(signal.SIGINT if k % 2 else signal.SIGTERM)
+        results = [proc.communicate(timeout=30) for proc in procs]
+    finally:
+        for proc in procs:
+            proc.kill()
+            proc.wait(5)
+    for proc, (out, err) in zip(procs, results):
+        assert proc.returncode == 0 and "stopped cleanly" in out, f"exit {proc.returncode}:\n{err[-2000:]}"

@@ -7,6 +7,7 @@ the world, or when the process that started it is gone (no orphans even after a 
 from __future__ import annotations
 
 import argparse
+import atexit
 import json
 import os
 import signal
@@ -21,32 +22,41 @@ from ir2swarm.config import Config, ConfigError, load_config
 from ir2swarm.wire import check_run_id
 
 _stop = threading.Event()
+# Set by the Python-level signal handler, which must take no lock: it runs in the main thread
+# between bytecodes, possibly while that thread holds the very lock (a second signal arriving while
+# the first handler was starting a thread deadlocked here). The signal-watch thread, woken by the
+# same signal through the wakeup fd, sets `_stop` and so arms the watchdog.
+_signalled = False
 
 
 def stop_requested() -> bool:
-    return _stop.is_set()
+    return _signalled or _stop.is_set()
 
 
 # A stopping process still alive this long after SIGTERM / SIGINT / its parent's death dumps
 # every thread's stack to its log and exits hard: a hang in a final flush or session close must
 # neither hold up `launch` until it kills (twice `runtime.grace`, 20 s) nor leave no trace.
 HARD_EXIT_S = 8.0
-_watchdog: list[threading.Thread] = []
 _keep: list = []  # the signal socket pair, open for the process's life
 
 
-_watchdog_lock = threading.Lock()  # the handler and the signal-watch thread may both call request_stop
-
-
-def request_stop(*_args) -> None:
+def request_stop() -> None:
+    """Stop this process (from any thread, never from a signal handler)."""
     _stop.set()
-    with _watchdog_lock:
-        if not _watchdog:
-            _watchdog.append(threading.Thread(target=_exit_if_stuck, name="stop-watchdog", daemon=True))
-            _watchdog[0].start()
+
+
+def _on_stop_signal(*_args) -> None:
+    global _signalled
+    _signalled = True
+
+
+def _ignore_stop_signals() -> None:
+    signal.signal(signal.SIGTERM, signal.SIG_IGN)
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
 
 
 def _exit_if_stuck() -> None:
+    _stop.wait()
     time.sleep(HARD_EXIT_S)
     import faulthandler
 
@@ -58,9 +68,13 @@ def _exit_if_stuck() -> None:
 
 def install_stop_handlers(parent_pid: int | None = None) -> None:
     """SIGTERM / SIGINT set the stop flag (the loop exits and closes its session); with
-    `parent_pid`, so does the parent's death, and a process that then hangs is ended hard."""
-    signal.signal(signal.SIGTERM, request_stop)
-    signal.signal(signal.SIGINT, request_stop)
+    `parent_pid`, so does the parent's death; a process that then hangs is ended hard."""
+    threading.Thread(target=_exit_if_stuck, name="stop-watchdog", daemon=True).start()
+    # interpreter shutdown puts back the default handlers: a late SIGTERM / SIGINT (launch's
+    # follow-up to a Ctrl-C) would then turn a clean exit into death by signal
+    atexit.register(_ignore_stop_signals)
+    signal.signal(signal.SIGTERM, _on_stop_signal)
+    signal.signal(signal.SIGINT, _on_stop_signal)
     # Python runs a signal handler in the main thread only, between bytecodes: while that thread is
     # inside a native call (a Zenoh or Rerun call that does not return) the stop would never be
     # seen. The C-level handler also writes the signal number to this socket, so a thread sees it.

@@ -335,8 +335,8 @@ class Trainer:
         if self.stop_requested:
             raise KeyboardInterrupt
         self.stop_requested = True
-        if self.progress:
-            sys.stderr.write("\nstopping: checkpointing after the current update (again to abort)\n")
+        if self.progress:  # os.write: the buffered stream may be mid-write (the progress bar) in this thread
+            os.write(2, b"\nstopping: checkpointing after the current update (again to abort)\n")
 
     def rollout_spec(self, index: int) -> dict:
         spec = episode_spec(self.cfg, index, self.folder_files)
