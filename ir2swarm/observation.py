@@ -24,6 +24,11 @@ everywhere:
   goal_higher   the same for teammates with a higher id (lower ids choose first in the baselines'
                 allocation, so the two are kept apart)
   own_goal      1 on the node at this robot's heading of its previous decision, else 0
+  claim_lower   graded goal_lower (session 18): max(0, 1 - d / (2 claim_radius)), d the distance to
+                the nearest lower-id teammate's heading. goal_lower reads 1 on every slot of a robot
+                right behind that teammate (the heading is a node or two ahead, the disc covers the
+                neighbourhood); this still tells the slots apart. Last, so models that read the
+                first 11 inputs see what they were trained on.
 Without them robots in contact see the same graph and herd (corridor success 30 %, connected
 0.68, models/README.md).
 Sources of the defaults: authors = marmotlab/IR2-Multi-Robot-RL-Exploration parameter.py.
@@ -42,7 +47,8 @@ import numpy as np
 from ir2swarm.graph.combined import CombinedGraph, walk
 from ir2swarm.graph.los import segments_clear
 
-FEATURES = ("x", "y", "utility", "guidepost", "position", "map_surplus", "goal_lower", "goal_higher", "own_goal")
+FEATURES = ("x", "y", "utility", "guidepost", "position", "map_surplus", "goal_lower", "goal_higher", "own_goal",
+            "claim_lower")
 
 
 @dataclass(frozen=True)
@@ -115,6 +121,7 @@ def build_observation(graph: Any, robot_xy, teammates: Mapping[int, Any], own_ex
         lower, higher = teammate_goals(teammates, robot_id, step, p.claim_max_age)
         feats[:, 6] = near_any(g.xy, lower, p.claim_radius)
         feats[:, 7] = near_any(g.xy, higher, p.claim_radius)
+        feats[:, 9] = graded_nearness(g.xy, lower, 2.0 * p.claim_radius)
     if own_goal is not None:
         feats[node_at(g, own_goal), 8] = 1.0
 
@@ -166,6 +173,14 @@ def near_any(xy: np.ndarray, points: np.ndarray, radius: float) -> np.ndarray:
         return np.zeros(len(xy), dtype=np.float32)
     d2 = ((xy[:, None, :].astype(float) - points[None]) ** 2).sum(-1).min(1)
     return (d2 <= radius * radius).astype(np.float32)
+
+
+def graded_nearness(xy: np.ndarray, points: np.ndarray, radius: float) -> np.ndarray:
+    """float32 [N]: max(0, 1 - d / radius), d a node's distance to the nearest point (0 with none)."""
+    if len(points) == 0:
+        return np.zeros(len(xy), dtype=np.float32)
+    d = np.sqrt(((xy[:, None, :].astype(float) - points[None]) ** 2).sum(-1).min(1))
+    return np.clip(1.0 - d / radius, 0.0, None).astype(np.float32)
 
 
 def node_at(g: CombinedGraph, xy) -> int:

@@ -232,7 +232,8 @@ class Heard:
     intent: dict
 
 
-GOAL_LOWER, GOAL_HIGHER, OWN_GOAL = (FEATURES.index(f) for f in ("goal_lower", "goal_higher", "own_goal"))
+GOAL_LOWER, GOAL_HIGHER, OWN_GOAL, CLAIM_LOWER = (FEATURES.index(f) for f in ("goal_lower", "goal_higher", "own_goal",
+                                                                              "claim_lower"))
 
 
 def test_teammates_goals_mark_nodes_within_the_claim_radius_split_by_id():
@@ -246,9 +247,14 @@ def test_teammates_goals_mark_nodes_within_the_claim_radius_split_by_id():
     assert obs.features[:, GOAL_LOWER].tolist() == (x >= 130).astype(float).tolist()
     assert obs.features[:, GOAL_HIGHER].tolist() == (x <= 70).astype(float).tolist()
     assert not obs.features[:, OWN_GOAL].any()
+    # graded: 1 at the lower id's heading, falling to 0 at twice the claim radius (60), so the
+    # slots of a robot inside the disc (all goal_lower 1) still differ; the higher id's is not read
+    assert np.allclose(obs.features[:, CLAIM_LOWER], np.clip(1 - np.abs(x - 190) / 120, 0, None), atol=1e-6)
+    inside = obs.features[:, GOAL_LOWER] == 1
+    assert len(np.unique(obs.features[inside, CLAIM_LOWER])) == inside.sum() > 2
     # without the robot's id and the step no goal is read (a caller that has neither)
     bare = build_observation(g, (10, 10), mates, 1000, (), OBS)
-    assert not bare.features[:, [GOAL_LOWER, GOAL_HIGHER]].any()
+    assert not bare.features[:, [GOAL_LOWER, GOAL_HIGHER, CLAIM_LOWER]].any()
 
 
 def test_own_goal_marks_the_node_at_the_previous_decision_s_goal():

@@ -225,6 +225,38 @@ def test_smoke_training_learns_checkpoints_and_resumes_identically(tmp_path):
     assert episodes == list(range(1, trainer.episode + 2))
 
 
+def test_init_from_a_model_with_fewer_inputs_widens_it_and_scores_as_it_did(tmp_path, monkeypatch):
+    # how the 12-input stage 2v starts from the 11-input soup: the new column reads zero weight
+    from ir2swarm.policy import network, save_model
+    from ir2swarm.policy.batch import collate, from_observation
+
+    torch.manual_seed(3)
+    narrow = PolicyNet(net_config("tiny"))  # 11 inputs
+    source = save_model(tmp_path / "narrow.pt", narrow)
+    monkeypatch.setitem(network.PRESETS, "tiny-12", dataclasses.replace(net_config("tiny"), n_features=12))
+    cfg = load_train_config(SMOKE, {"out": str(tmp_path / "run"), "network": "tiny-12", "init_from": str(source)})
+    wide = Trainer(cfg, progress=False).policy
+    assert wide.trunk.embed.weight.shape == (16, 12) and not wide.trunk.embed.weight[:, 11].any()
+    from ir2swarm.observation import FEATURES, Observation
+
+    rng = np.random.default_rng(0)
+    n = 12
+    xy = rng.integers(0, 100, (n, 2))
+    adj = np.eye(n, dtype=bool) | np.eye(n, k=1, dtype=bool) | np.eye(n, k=-1, dtype=bool)
+    feats = rng.random((n, len(FEATURES))).astype(np.float32)  # claim_lower included
+    slots = np.array([0, 1, -1, -1])
+    batch = collate([from_observation(Observation(xy[:, 0], xy, feats, adj, 0, slots, slots >= 0))])
+    assert batch["features"].shape[-1] == 12 and batch["features"][..., 11].any()
+    wide.eval(), narrow.eval()
+    with torch.no_grad():
+        assert torch.equal(wide(batch), narrow(batch))
+    # a model with other shapes is refused, not silently mixed
+    monkeypatch.setitem(network.PRESETS, "tiny-wider", dataclasses.replace(net_config("tiny"), dim=32))
+    with pytest.raises(RuntimeError, match="size mismatch"):
+        Trainer(load_train_config(SMOKE, {"out": str(tmp_path / "run2"), "network": "tiny-wider",
+                                          "init_from": str(source)}), progress=False)
+
+
 def test_a_fresh_run_refuses_to_overwrite_a_checkpoint(tmp_path):
     cfg = load_train_config(SMOKE, {"out": str(tmp_path / "run")})
     Trainer(cfg, progress=False).save()

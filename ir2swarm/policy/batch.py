@@ -33,9 +33,10 @@ from ir2swarm.observation import FEATURES, Observation
 
 PAPER_FEATURES = FEATURES[:6]  # x, y, utility, guidepost, position, map_surplus
 PATH_FEATURES = ("path_from_robot", "path_to_frontier")
-GOAL_FEATURES = FEATURES[6:]  # goal_lower, goal_higher, own_goal
+GOAL_FEATURES = FEATURES[6:]  # goal_lower, goal_higher, own_goal, claim_lower
 # Order matters: a model reads the first NetConfig.n_features columns, so models trained before the
-# goal features were added (n_features 8) still read exactly what they were trained on.
+# goal features were added (n_features 8), or before claim_lower (11), still read exactly what they
+# were trained on.
 INPUT_FEATURES = PAPER_FEATURES + PATH_FEATURES + GOAL_FEATURES
 PATH_SCALE = 100.0  # cells
 PATH_CLIP = 10.0

@@ -32,7 +32,8 @@ from torch.nn import functional as F
 
 @dataclass(frozen=True)
 class NetConfig:
-    n_features: int = 11  # the first n of ir2swarm.policy.batch.INPUT_FEATURES (8: models before the goal features)
+    n_features: int = 11  # the first n of ir2swarm.policy.batch.INPUT_FEATURES (8: models before the goal
+    # features; 12 reads claim_lower too)
     dim: int = 128
     encoder_layers: int = 6
     heads: int = 8
@@ -49,6 +50,8 @@ PRESETS = {
     "small": NetConfig(dim=64, encoder_layers=3, heads=4, ff_dim=256),
     # "small" before the goal features (sessions 5-7: 8 inputs), so those runs stay resumable
     "small-8": NetConfig(n_features=8, dim=64, encoder_layers=3, heads=4, ff_dim=256),
+    # "small" reading claim_lower (session 18), widened from an 11-input model by `init_from`
+    "small-12": NetConfig(n_features=12, dim=64, encoder_layers=3, heads=4, ff_dim=256),
     "tiny": NetConfig(dim=16, encoder_layers=1, heads=2, ff_dim=32),  # tests only
 }
 

@@ -39,6 +39,18 @@ LOG_FIELDS = ["wall_s", "stage", "phase", "episode", "updates", "map", "n_robots
 _TRAIN_TAG = 0x1C2  # first word of every training seed: a stream of its own
 
 
+def widen_inputs(source: dict, target: dict) -> dict:
+    """`source` weights for a network that reads more input columns than they were trained on: the
+    new columns of the input embedding start at zero, so the widened network scores every state
+    exactly as the source did until training moves them (other shapes must match)."""
+    out = dict(source)
+    for key, w in source.items():
+        want = target[key].shape
+        if w.shape != want and key.endswith("embed.weight") and w.shape[0] == want[0] and w.shape[1] < want[1]:
+            out[key] = torch.cat([w, torch.zeros(want[0], want[1] - w.shape[1], dtype=w.dtype)], dim=1)
+    return out
+
+
 def code_version() -> str:
     try:
         root = Path(__file__).resolve().parents[2]
@@ -196,9 +208,9 @@ class Trainer:
         data = torch.load(path, map_location="cpu", weights_only=False)
         if "policy" in data and "format" in data and "critic" not in data.get("sac", {}):
             policy, _ = load_model(path)
-            self.policy.load_state_dict(policy.state_dict())
+            self.policy.load_state_dict(widen_inputs(policy.state_dict(), self.policy.state_dict()))
         else:
-            self.policy.load_state_dict(data["policy"])
+            self.policy.load_state_dict(widen_inputs(data["policy"], self.policy.state_dict()))
             if "sac" in data and "critic" in data["sac"]:
                 self.sac.critic.load_state_dict(data["sac"]["critic"])
                 self.sac.target.load_state_dict(data["sac"]["target"])
