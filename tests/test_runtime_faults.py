@@ -371,3 +371,32 @@ def test_a_burst_of_stop_signals_still_ends_in_a_clean_exit():
             proc.wait(5)
     for proc, (out, err) in zip(procs, results):
         assert proc.returncode == 0 and "stopped cleanly" in out, f"exit {proc.returncode}:\n{err[-2000:]}"
+
+
+def test_a_process_whose_parent_died_stops_and_if_stuck_exits_hard(tmp_path):
+    # launch SIGKILLed: its children see the parent gone, stop, and one that then hangs in its
+    # cleanup still ends (with its stacks in its log) instead of living on as an orphan
+    log = tmp_path / "child.log"
+    child = ("import os, time\nfrom ir2swarm.runtime import process\nprocess.HARD_EXIT_S = 0.5\n"
+             "process.install_stop_handlers(parent_pid=os.getppid())\nprint('ready', flush=True)\n"
+             "while not process.stop_requested():\n    time.sleep(0.01)\n"
+             "print('stopping', flush=True)\ndef stuck_in_final_flush():\n    time.sleep(60)\nstuck_in_final_flush()\n")
+    parent = ("import subprocess, sys, time\n"
+              f"p = subprocess.Popen([sys.executable, '-c', {child!r}], stdout=open({str(log)!r}, 'w'), stderr=subprocess.STDOUT)\n"
+              "print(p.pid, flush=True)\ntime.sleep(60)\n")
+    proc = subprocess.Popen([sys.executable, "-c", parent], stdout=subprocess.PIPE, text=True)
+    orphan = None
+    try:
+        orphan = psutil.Process(int(proc.stdout.readline()))
+        deadline = time.monotonic() + 30
+        while "ready" not in log.read_text() and time.monotonic() < deadline:
+            time.sleep(0.05)
+        proc.kill()
+        proc.wait(5)
+        orphan.wait(timeout=15)  # the parent watch polls every 0.5 s, then 0.5 s to the hard exit
+    finally:
+        proc.kill()
+        if orphan is not None and orphan.is_running():
+            orphan.kill()
+    text = log.read_text()
+    assert "stopping" in text and "exiting hard" in text and "stuck_in_final_flush" in text, text
