@@ -44,6 +44,10 @@ class BCConfig:
     # "improve": DAgger on the greedy candidate's episode (teacher labels), plus the moves of a
     # sampled candidate that beat both the teacher and the greedy student (needs both candidates)
     select_rule: str = "best"
+    # Train only the input layer's columns from this index on, the rest of the network frozen
+    # (None = everything): fits a new input (claim_lower, 11) to a model trained without it and
+    # moves nothing that model learnt (whole-network DAgger from the soup drifted, session 18)
+    train_inputs_from: Optional[int] = None
 
 
 @dataclass

@@ -44,16 +44,25 @@ class SampleBuffer:
 class BCLearner:
     def __init__(self, policy: PolicyNet, cfg: BCConfig):
         self.policy, self.cfg = policy, cfg
-        self.opt = torch.optim.Adam(policy.parameters(), lr=cfg.lr)
+        self.params = list(policy.parameters())
+        self.first_input = cfg.train_inputs_from
+        if self.first_input is not None:
+            embed = policy.trunk.embed.weight
+            if not 0 <= self.first_input < embed.shape[1]:
+                raise ValueError(f"bc.train_inputs_from {self.first_input}: the network reads {embed.shape[1]} inputs")
+            self.params = [embed]
+        self.opt = torch.optim.Adam(self.params, lr=cfg.lr)
 
     def update(self, batch_items: list) -> dict:
         inputs, labels = zip(*batch_items)
         logits = self.policy(collate(list(inputs)))
         target = torch.as_tensor(labels, dtype=torch.long)
         loss = F.cross_entropy(logits, target)
-        self.opt.zero_grad()
+        self.policy.zero_grad(set_to_none=True)
         loss.backward()
-        torch.nn.utils.clip_grad_norm_(self.policy.parameters(), 5.0)
+        if self.first_input is not None:  # Adam moves a weight whose gradient is 0 by exactly 0
+            self.policy.trunk.embed.weight.grad[:, : self.first_input] = 0.0
+        torch.nn.utils.clip_grad_norm_(self.params, 5.0)
         self.opt.step()
         acc = (logits.argmax(-1) == target).float().mean()
         return {"bc_loss": loss.item(), "bc_acc": acc.item()}
