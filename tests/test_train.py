@@ -511,6 +511,6 @@ def test_bc_can_train_only_the_new_input_columns(tmp_path):
     assert not torch.equal(before[embed][:, 10:], after[embed][:, 10:])
     assert torch.equal(before[embed][:, :10], after[embed][:, :10])
     assert all(torch.equal(before[k], after[k]) for k in before if k != embed)
-    with pytest.raises(ValueError, match="reads 11 inputs"):
+    with pytest.raises(ConfigError, match="train_inputs_from 11: the network reads 11 inputs"):
         Trainer(load_train_config(SMOKE, {"out": str(tmp_path / "run2"), "bc": {**bc, "train_inputs_from": 11}}),
                 progress=False)

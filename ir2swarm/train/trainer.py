@@ -25,6 +25,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from ir2swarm.config import ConfigError
 from ir2swarm.eval.harness import episode_seed
 from ir2swarm.maps import load_map_folder
 from ir2swarm.policy import PolicyNet, load_model, net_config, save_model
@@ -45,7 +46,7 @@ def widen_inputs(source: dict, target: dict) -> dict:
     exactly as the source did until training moves them (other shapes must match)."""
     out = dict(source)
     for key, w in source.items():
-        want = target[key].shape
+        want = target[key].shape if key in target else w.shape  # unknown keys: load_state_dict names them
         if w.shape != want and key.endswith("embed.weight") and w.shape[0] == want[0] and w.shape[1] < want[1]:
             out[key] = torch.cat([w, torch.zeros(want[0], want[1] - w.shape[1], dtype=w.dtype)], dim=1)
     return out
@@ -175,7 +176,10 @@ class Trainer:
         torch.manual_seed(cfg.seed)
         self.rng = np.random.default_rng([_TRAIN_TAG, cfg.stage, cfg.seed])
         self.policy = PolicyNet(net_config(cfg.network))
-        self.bc = BCLearner(self.policy, cfg.bc)
+        try:
+            self.bc = BCLearner(self.policy, cfg.bc)
+        except ValueError as exc:
+            raise ConfigError(str(exc)) from None
         self.sac = SACLearner(self.policy, cfg.sac, self.policy_slots())
         self.dataset = SampleBuffer(cfg.bc.dataset)
         self.replay = SampleBuffer(cfg.sac.replay)
@@ -212,8 +216,9 @@ class Trainer:
         else:
             self.policy.load_state_dict(widen_inputs(data["policy"], self.policy.state_dict()))
             if "sac" in data and "critic" in data["sac"]:
-                self.sac.critic.load_state_dict(data["sac"]["critic"])
-                self.sac.target.load_state_dict(data["sac"]["target"])
+                critic = self.sac.critic.state_dict()
+                self.sac.critic.load_state_dict(widen_inputs(data["sac"]["critic"], critic))
+                self.sac.target.load_state_dict(widen_inputs(data["sac"]["target"], critic))
 
     def state(self) -> dict:
         return {"format": CHECKPOINT_FORMAT, "config": dataclasses.asdict(self.cfg), "code_version": code_version(),
