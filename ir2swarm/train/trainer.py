@@ -194,8 +194,6 @@ class Trainer:
             self.load(ckpt)
         else:
             if ckpt.exists():
-                from ir2swarm.config import ConfigError
-
                 raise ConfigError(f"{ckpt} exists: pass --resume to continue it, or choose another `out`")
             if cfg.init_from:
                 self.init_weights(cfg.init_from)
@@ -243,8 +241,6 @@ class Trainer:
                 "map_surplus": self.cfg.map_surplus, "out": str(self.out)}
 
     def load(self, ckpt: Path) -> None:
-        from ir2swarm.config import ConfigError
-
         if not ckpt.exists():
             raise ConfigError(f"{ckpt}: no checkpoint to resume")
         data = torch.load(ckpt, map_location="cpu", weights_only=False)
