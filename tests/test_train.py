@@ -500,9 +500,9 @@ def test_dagger_clones_only_the_decisions_the_network_makes(tmp_path, monkeypatc
 
 def test_bc_can_train_only_the_new_input_columns(tmp_path):
     # what stage 2w does: fit claim_lower's column to the soup and move nothing else
-    bc = {"teacher": "nearest", "episodes": 2, "updates_per_episode": 2, "batch": 8}  # the smoke run's (a section is replaced whole)
     cfg = load_train_config(SMOKE, {"out": str(tmp_path / "run"), "sac": {"episodes": 0},
-                                    "bc": {**bc, "train_inputs_from": 10, "lr": 0.01}})
+                                    "bc": {"train_inputs_from": 10, "lr": 0.01}})
+    assert cfg.bc.episodes == 2 and cfg.bc.teacher == "nearest"  # the file's other bc keys are kept
     trainer = Trainer(cfg, progress=False)
     before = _params(trainer.policy)
     trainer.run()
@@ -512,5 +512,5 @@ def test_bc_can_train_only_the_new_input_columns(tmp_path):
     assert torch.equal(before[embed][:, :10], after[embed][:, :10])
     assert all(torch.equal(before[k], after[k]) for k in before if k != embed)
     with pytest.raises(ConfigError, match="train_inputs_from 11: the network reads 11 inputs"):
-        Trainer(load_train_config(SMOKE, {"out": str(tmp_path / "run2"), "bc": {**bc, "train_inputs_from": 11}}),
+        Trainer(load_train_config(SMOKE, {"out": str(tmp_path / "run2"), "bc": {"train_inputs_from": 11}}),
                 progress=False)

@@ -113,8 +113,9 @@ class TrainConfig:
 
 
 def load_train_config(path: str | Path | None, overrides: dict | None = None) -> TrainConfig:
-    data = read_yaml_mapping(path) if path is not None else {}
-    data.update(overrides or {})
+    """The YAML file updated by `overrides`, mapping by mapping as `load_config` does ({"bc": {"lr":
+    1e-3}} changes that key and keeps the file's other bc keys)."""
+    data = merged(read_yaml_mapping(path) if path is not None else {}, overrides or {})
     try:
         cfg = from_dict(TrainConfig, data)
         # the nested simulator configs are checked now, not an hour into training
