@@ -167,19 +167,21 @@ def teammate_goals(teammates: Mapping[int, Any], robot_id: int, step: int, max_a
     return as_array(lower), as_array(higher)
 
 
+def nearest_sq_distance(xy: np.ndarray, points: np.ndarray) -> np.ndarray:
+    """[N]: squared distance from each node to the nearest of `points` (inf with none)."""
+    if len(points) == 0:
+        return np.full(len(xy), np.inf)
+    return ((xy[:, None, :].astype(float) - points[None]) ** 2).sum(-1).min(1)
+
+
 def near_any(xy: np.ndarray, points: np.ndarray, radius: float) -> np.ndarray:
     """float32 [N]: 1 where a node lies within radius of any point."""
-    if len(points) == 0:
-        return np.zeros(len(xy), dtype=np.float32)
-    d2 = ((xy[:, None, :].astype(float) - points[None]) ** 2).sum(-1).min(1)
-    return (d2 <= radius * radius).astype(np.float32)
+    return (nearest_sq_distance(xy, points) <= radius * radius).astype(np.float32)
 
 
 def graded_nearness(xy: np.ndarray, points: np.ndarray, radius: float) -> np.ndarray:
     """float32 [N]: max(0, 1 - d / radius), d a node's distance to the nearest point (0 with none)."""
-    if len(points) == 0:
-        return np.zeros(len(xy), dtype=np.float32)
-    d = np.sqrt(((xy[:, None, :].astype(float) - points[None]) ** 2).sum(-1).min(1))
+    d = np.sqrt(nearest_sq_distance(xy, points))
     return np.clip(1.0 - d / radius, 0.0, None).astype(np.float32)
 
 
