@@ -30,7 +30,7 @@ import torch
 
 from ir2swarm.belief import FREE
 from ir2swarm.graph import CombinedGraph
-from ir2swarm.observation import FEATURES, Observation, ObservationParams
+from ir2swarm.observation import FEATURES, Observation, ObservationParams, nearest_sq_distance
 from ir2swarm.planners.base import Decision, RobotView, check_params
 from ir2swarm.planners.common import MOTION_DEFAULTS, GraphPlanner
 from ir2swarm.planners.pursuit import frontier_clusters, nearest_chain, reachable_nearest
@@ -204,7 +204,7 @@ class IR2Planner(GraphPlanner):
             return None
         nodes = obs.neighbor_indices
         xy = obs.node_xy[np.where(nodes >= 0, nodes, 0)].astype(float)
-        d = np.min([np.hypot(*(xy - m).T) for m in mates], axis=0)
+        d = np.sqrt(nearest_sq_distance(xy, np.asarray(mates)))
         penalty = beta * np.clip(1.0 - d / float(self.knobs["spread_radius"]), 0.0, None)
         return np.where(nodes >= 0, penalty, 0.0)
 
