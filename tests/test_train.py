@@ -446,6 +446,30 @@ def test_sac_transitions_carry_the_no_idle_stay_mask(tmp_path):
     assert all(np.isfinite(v) for v in stats.values())
 
 
+def test_sac_warmup_moves_only_the_critics_and_they_learn_at_their_own_rate(tmp_path):
+    from ir2swarm.train.rollout import Rollouts
+    from ir2swarm.train.sac import SACLearner
+
+    p = tmp_path / "t.yaml"
+    p.write_text("network: tiny\nbc: {teacher: nearest}\nsac: {lr: 0.00001, critic_lr: 0.001, critic_warmup: 1}\n")
+    cfg = load_train_config(p)
+    torch.manual_seed(0)
+    worker = Rollouts(dataclasses.asdict(cfg))
+    tr = worker.run({"mode": "sac", "kind": "simple", "map_seed": 3, "seed": 3, "n_robots": 2, "max_steps": 12})["transitions"]
+    learner = SACLearner(PolicyNet(net_config("tiny")), cfg.sac, 30)
+    assert [g["lr"] for g in learner.q_opt.param_groups] == [0.001]
+    assert [g["lr"] for g in learner.pi_opt.param_groups] == [0.00001]
+    policy0 = {k: v.clone() for k, v in learner.policy.state_dict().items()}
+    critic0 = {k: v.clone() for k, v in learner.critic.state_dict().items()}
+    stats = learner.update(tr)  # the warm-up step: critics only
+    assert "pi_loss" not in stats
+    assert all(torch.equal(v, learner.policy.state_dict()[k]) for k, v in policy0.items())
+    moved = max((learner.critic.state_dict()[k] - v).abs().max().item() for k, v in critic0.items())
+    assert 1e-4 < moved <= 1.5e-3  # one Adam step moves a weight by at most ~lr: critic_lr, not lr
+    stats = learner.update(tr)
+    assert "pi_loss" in stats and any(not torch.equal(v, learner.policy.state_dict()[k]) for k, v in policy0.items())
+
+
 def test_select_improve_relabels_the_greedy_episode_and_adds_a_winning_sample(tmp_path):
     from ir2swarm.train.rollout import Rollouts
 

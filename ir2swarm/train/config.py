@@ -60,6 +60,9 @@ class SACConfig:
     learning_starts: int = 2000
     batch: int = 128
     lr: float = 1e-5
+    # the critics' own rate (None = lr): critics that start from scratch under a warm-started
+    # policy need to fit faster than the policy may move
+    critic_lr: Optional[float] = None
     alpha_lr: float = 1e-4
     target_entropy_scale: float = 0.05  # target entropy = scale * ln(K)
     init_log_alpha: float = -2.0  # stage 1; the authors use -6 in stage 2

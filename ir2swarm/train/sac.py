@@ -82,7 +82,7 @@ class SACLearner:
         self.log_alpha = torch.tensor(float(cfg.init_log_alpha), requires_grad=True)
         self.target_entropy = cfg.target_entropy_scale * math.log(n_slots)
         self.pi_opt = torch.optim.Adam(policy.parameters(), lr=cfg.lr)
-        self.q_opt = torch.optim.Adam(self.critic.parameters(), lr=cfg.lr)
+        self.q_opt = torch.optim.Adam(self.critic.parameters(), lr=cfg.lr if cfg.critic_lr is None else cfg.critic_lr)
         self.a_opt = torch.optim.Adam([self.log_alpha], lr=cfg.alpha_lr)
         self.updates = 0
 
