@@ -5,7 +5,7 @@
 # drives (beta 0) under every evaluation rule, pursuit labels, one Ray actor.
 stage: 2
 network: small
-init_from: models/ir2.pt
+init_from: models/train/soup13/model.pt  # the session-13 soup: models/ir2.pt in sessions 13-18
 out: models/train/stage2s
 seed: 16
 workers: 1

@@ -6,7 +6,7 @@
 # every 8 minutes to average with the soup's members.
 stage: 2
 network: small
-init_from: models/ir2.pt
+init_from: models/train/soup13/model.pt  # the session-13 soup: models/ir2.pt in sessions 13-18
 out: models/train/stage2t
 seed: 17
 workers: 1

@@ -6,7 +6,7 @@
 # student drives (beta 0) under every evaluation rule (the `spread` rule included).
 stage: 2
 network: small-12
-init_from: models/ir2.pt
+init_from: models/train/soup13/model.pt  # the session-13 soup: models/ir2.pt in sessions 13-18
 out: models/train/stage2v
 seed: 21
 workers: 0

@@ -5,7 +5,7 @@
 # hybrid 96.7 % / 1244 against 100 % / 1198). 64 weights, so a larger learning rate.
 stage: 2
 network: small-12
-init_from: models/ir2.pt
+init_from: models/train/soup13/model.pt  # the session-13 soup: models/ir2.pt in sessions 13-18
 out: models/train/stage2w
 seed: 23
 workers: 0

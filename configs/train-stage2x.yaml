@@ -3,7 +3,7 @@
 # so the network can re-weigh the flat disc against the graded claim; everything else frozen.
 stage: 2
 network: small-12
-init_from: models/ir2.pt
+init_from: models/train/soup13/model.pt  # the session-13 soup: models/ir2.pt in sessions 13-18
 out: models/train/stage2x
 seed: 25
 workers: 0
