@@ -45,7 +45,7 @@ TARGET_FORWARD_MS = 10.0
 TARGET_DECISION_MS = 20.0
 TARGET_DECISION_P95_MS = 50.0
 REFERENCE_PADDING = 400  # the authors pad every graph to this many nodes
-PRESETS = ("paper", "small")
+PRESETS = ("paper", "small-12")  # the authors' network and the shipped model's (models/README.md)
 SAC_BATCH = 128
 
 

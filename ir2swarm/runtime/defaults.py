@@ -1,6 +1,7 @@
 """Runtime defaults that other work switches (one constant each)."""
 
 # The planner `ir2swarm launch` and `robot_agent` use without --planner: the strongest baseline
-# until a trained IR2 model beats it. The model shipped in models/ir2.pt does not yet (hybrid:
-# S 84 % / D 1549 against pursuit's 100 % / 1173; models/README.md), so this stays "pursuit".
+# until a trained IR2 model beats it. The model shipped in models/ir2.pt does not yet (300 maps
+# per preset: level on hybrid, D 1182 vs 1180; ahead on corridor, 3304 vs 3345; behind on
+# complex; models/README.md), so this stays "pursuit".
 DEFAULT_PLANNER = "pursuit"
