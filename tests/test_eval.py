@@ -1,5 +1,6 @@
 import json
 
+import numpy as np
 import pytest
 
 from ir2swarm.cli import main
@@ -95,3 +96,34 @@ def test_eval_input_errors_are_clear(tiny_maps, tmp_path, capsys):
     assert main(["eval", "--planner", "ir2", "--checkpoint", str(missing), "--maps", str(tiny_maps),
                  "--episodes", "1"]) == 2
     assert "no-such-model.pt: no model file" in capsys.readouterr().err
+
+
+def test_paired_comparison_matches_episodes_by_map_and_seed_and_pools_a_label():
+    """`eval compare --paired`: differences are taken episode by episode on the maps both ran (an
+    episode only one side has is left out), over the runs of one label pooled (two seeds here)."""
+    from ir2swarm.eval.compare import paired_rows, pooled_by_label
+
+    def run(label, rows):
+        return label, {"episodes": [{"map": m, "seed": s, "distance_max": d, "success": ok} for m, s, d, ok in rows]}
+
+    ref_s0 = run("pursuit", [("a", 0, 100.0, True), ("b", 0, 200.0, True)])
+    ref_s1 = run("pursuit", [("c", 1, 300.0, True)])
+    new = run("ir2", [("a", 0, 90.0, True), ("b", 0, 230.0, False), ("c", 1, 290.0, True), ("z", 9, 5.0, True)])
+    groups = pooled_by_label([ref_s0, new, ref_s1])
+    assert [g[0] for g in groups] == ["pursuit", "ir2"] and len(groups[0][1]) == 3
+    header, row = paired_rows(groups)
+    cells = dict(zip(header, row))
+    d = np.array([-10.0, 30.0, -10.0])  # "z" has no partner
+    assert cells["Paired"] == "3" and cells["dD mean"] == f"{d.mean():+.1f}"
+    assert cells["SE"] == f"{d.std(ddof=1) / np.sqrt(3):.1f}"
+    assert (cells["Shorter"], cells["Longer"], cells["Successes"]) == ("2", "1", "2 vs 3")
+    assert cells["dD/D"] == f"{100 * (610 / 600 - 1):+.1f} %"
+    assert paired_rows(pooled_by_label([ref_s0, run("other", [("q", 0, 1.0, True)])]))[1][2] == "0"  # nothing in common
+
+
+def test_cli_compare_paired_needs_two_labels(tiny_maps, tmp_path, capsys):
+    out = tmp_path / "n.json"
+    assert main(["eval", "--planner", "nearest", "--maps", str(tiny_maps), "--episodes", "1", "--robots", "2",
+                 "--max-steps", "60", "--comms", "proximity", "--seed", "1", "--no-progress", "--json", str(out)]) == 0
+    assert main(["eval", "compare", str(out), str(out), "--paired"]) == 2  # one label: nothing to pair
+    assert "two labels" in capsys.readouterr().err

@@ -75,12 +75,20 @@ def _write_result(result: dict, out: Path) -> int:
 
 
 def run_compare_command(args: argparse.Namespace) -> int:
-    from ir2swarm.eval.compare import comparison_rows, format_table, label_of, write_chart
+    from ir2swarm.eval.compare import comparison_rows, format_table, label_of, paired_rows, pooled_by_label, write_chart
     from ir2swarm.eval.harness import load_result
 
     loaded = [(p, load_result(p)) for p in args.files]
     results = [(label_of(res, p), res) for p, res in loaded]
     print(format_table(comparison_rows(results)))
+    if args.paired:
+        groups = pooled_by_label(results)
+        if len(groups) < 2:
+            print("error: --paired needs results of at least two labels", file=sys.stderr)
+            return 2
+        print(f"\nPaired on the same episodes against {groups[0][0]} (dD = D - D of {groups[0][0]}; "
+              "results with one label pooled):")
+        print(format_table(paired_rows(groups)))
     if args.png:
         write_chart(results, args.png)
         print(f"wrote {args.png}")
@@ -126,4 +134,8 @@ def register(subparsers) -> None:
     cmp_.add_argument("files", nargs="+", metavar="RESULT.json", help="outputs of `ir2swarm eval --json`")
     cmp_.add_argument("--png", metavar="OUT.png", type=png_file,
                       help="also draw a bar chart into this file, replacing it if it exists (default: no chart)")
+    cmp_.add_argument("--paired", action="store_true",
+                      help="also compare each label with the first one episode by episode (same map and seed): "
+                           "mean D difference, its standard error and 95%% interval; the files of one label "
+                           "(--label of `eval`, else the planner) are pooled, e.g. one planner over several seeds")
     cmp_.set_defaults(func=run_compare_command)

@@ -68,3 +68,46 @@ def write_chart(results: list[tuple[str, dict]], path: str | Path) -> None:
     Path(path).parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=110)
     plt.close(fig)
+
+
+def pooled_by_label(results: list[tuple[str, dict]]) -> list[tuple[str, list[dict]]]:
+    """Episodes of the results that share a label, together (e.g. one planner's runs over several
+    eval seeds), labels in first-seen order."""
+    groups: dict[str, list[dict]] = {}
+    for label, res in results:
+        groups.setdefault(label, []).extend(res.get("episodes", []))
+    return list(groups.items())
+
+
+def _episode_key(ep: dict) -> tuple:
+    return (ep.get("map"), ep.get("seed"))
+
+
+def paired_rows(groups: list[tuple[str, list[dict]]]) -> list[list[str]]:
+    """Each group against the first on the episodes both ran (same map and seed): the mean of the
+    per-episode difference in D (distance_max, failures included, as in distance_max_mean) with
+    its standard error and a normal 95 % interval, the relative difference of the means, on how
+    many episodes each was shorter, and both success counts. Two planners' D on one map set differ
+    far less than D across maps, so pairing shows whether a gap in the means is more than noise."""
+    import numpy as np
+
+    ref_label, ref_eps = groups[0]
+    ref = {_episode_key(e): e for e in ref_eps}
+    rows = [["Planner", "vs", "Paired", "dD mean", "SE", "95% interval", "dD/D", "Shorter", "Longer",
+             "Successes"]]
+    for label, eps in groups[1:]:
+        pairs = [(ref[k], e) for e in eps if (k := _episode_key(e)) in ref]
+        if not pairs:
+            rows.append([label, ref_label, "0", "-", "-", "-", "-", "-", "-", "-"])
+            continue
+        a = np.array([p[0]["distance_max"] for p in pairs], float)
+        b = np.array([p[1]["distance_max"] for p in pairs], float)
+        d = b - a
+        se = float(d.std(ddof=1) / np.sqrt(len(d))) if len(d) > 1 else float("nan")
+        rows.append([
+            label, ref_label, str(len(d)), f"{d.mean():+.1f}", f"{se:.1f}",
+            f"[{d.mean() - 1.96 * se:+.0f}, {d.mean() + 1.96 * se:+.0f}]",
+            f"{100 * (b.mean() / a.mean() - 1):+.1f} %", str(int((d < 0).sum())), str(int((d > 0).sum())),
+            f"{sum(bool(p[1]['success']) for p in pairs)} vs {sum(bool(p[0]['success']) for p in pairs)}",
+        ])
+    return rows
