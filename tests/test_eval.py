@@ -11,7 +11,7 @@ from ir2swarm.maps import generate, save_png
 from ir2swarm.policy import ModelError
 
 EPISODE_FIELDS = {"map", "success", "steps", "distance", "distance_max", "explored", "map_area_std", "plan_ms",
-                  "connected_fraction", "distance_floor"}
+                  "connected_fraction", "distance_floor", "alone_max"}
 SUMMARY_FIELDS = {"success_rate", "steps_mean", "distance_max_mean", "distance_max_std", "plan_ms_median", "episodes"}
 
 
@@ -46,6 +46,25 @@ def test_nearest_finishes_tiny_maps_and_reports_every_field(tiny_maps):
         assert min(ep["explored"]) >= 99.0
         assert 0.0 <= ep["connected_fraction"] <= 1.0 and ep["plan_ms"] > 0
     assert result["summary"]["success_rate"] == 1.0
+
+
+@pytest.mark.parametrize("link_range, expect", [(1e4, "never"), (0.5, "always"), (60.0, "recount")])
+def test_alone_max_is_the_longest_stretch_any_robot_spent_without_a_link(link_range, expect):
+    gt = generate("hybrid", 41, width=200, height=200)
+    cfg = load_config(overrides={"sim": {"n_robots": 3, "max_steps": 60, "sensor_range": 40},
+                                 "comms": {"model": "proximity", "range": link_range}})
+    streak, longest = [0, 0, 0], [0]
+
+    def recount(_sim, info):
+        for i in range(3):
+            streak[i] = streak[i] + 1 if [i] in info.components else 0
+        longest[0] = max(longest[0], *streak)
+
+    ep = run_episode(gt, "nearest", cfg, seed=2, on_step=recount)
+    want = {"never": 0, "always": ep["steps"], "recount": longest[0]}[expect]
+    assert ep["alone_max"] == want
+    if expect == "recount":
+        assert 0 < want < ep["steps"]  # the case exercises both resets and streaks
 
 
 def test_results_do_not_depend_on_the_number_of_workers(tiny_maps):

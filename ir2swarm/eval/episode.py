@@ -54,6 +54,7 @@ def run_episode(gt: GroundTruth, planner: str, cfg: Config, seed: int,
     planners = [team_planner(planner, i, n, gt.shape, cfg, seed) for i in range(n)]
     plan_ms: list[float] = []
     connected_pairs = []
+    alone_run, alone_max = [0] * n, [0] * n  # steps each robot has been / was at most without any link
     while not (info.done or info.truncated):
         exchange(planners, info)
         targets, intents = [], []
@@ -67,6 +68,9 @@ def run_episode(gt: GroundTruth, planner: str, cfg: Config, seed: int,
         if n > 1:
             linked = sum(len(c) * (len(c) - 1) // 2 for c in info.components)
             connected_pairs.append(linked / (n * (n - 1) // 2))
+            solo = {c[0] for c in info.components if len(c) == 1}
+            alone_run = [a + 1 if i in solo else 0 for i, a in enumerate(alone_run)]
+            alone_max = [max(m, a) for m, a in zip(alone_max, alone_run)]
         if on_step is not None:
             on_step(sim, info)
     distance = [round(r.distance, 2) for r in sim.robots]
@@ -88,5 +92,8 @@ def run_episode(gt: GroundTruth, planner: str, cfg: Config, seed: int,
         "map_area_std": float(np.std(explored_self)),
         "plan_ms": statistics.median(plan_ms) if plan_ms else 0.0,
         "connected_fraction": float(np.mean(connected_pairs)) if connected_pairs else 1.0,
+        # the longest time (steps) any robot spent out of contact with every teammate: the long
+        # episodes are mostly a robot alone for 75-180 steps re-exploring what the team holds
+        "alone_max": max(alone_max),
         "collisions": sum(r.collisions for r in sim.robots),
     }

@@ -71,9 +71,16 @@ def summarize(episodes: list[dict]) -> dict:
         "distance_over_floor_mean": _over_floor(episodes),
         "map_area_std_mean": statistics.fmean(e["map_area_std"] for e in episodes),
         "connected_fraction_mean": statistics.fmean(e["connected_fraction"] for e in episodes),
+        "alone_max_mean": _mean_of(episodes, "alone_max"),
         "plan_ms_median": statistics.median(e["plan_ms"] for e in episodes),
         "collisions": sum(e.get("collisions", 0) for e in episodes),
     }
+
+
+def _mean_of(episodes: list[dict], key: str) -> float | None:
+    """Mean of a per-episode metric that older JSONs lack (None there)."""
+    values = [e[key] for e in episodes if key in e]
+    return statistics.fmean(values) if values else None
 
 
 def _over_floor(episodes: list[dict]) -> float | None:
