@@ -12,7 +12,7 @@ import torch
 
 from ir2swarm.config import ConfigError, load_config
 from ir2swarm.maps import GroundTruth
-from ir2swarm.policy import PolicyNet, load_model, net_config
+from ir2swarm.policy import PolicyNet, collate, load_model, masked_distribution, net_config
 from ir2swarm.train.config import load_train_config
 from ir2swarm.train.env import SwarmEnv
 from ir2swarm.train.reward import RewardConfig, frontier_removed, pooled_frontier, step_rewards
@@ -538,3 +538,83 @@ def test_bc_can_train_only_the_new_input_columns(tmp_path):
     with pytest.raises(ConfigError, match="train_inputs_from 11: the network reads 11 inputs"):
         Trainer(load_train_config(SMOKE, {"out": str(tmp_path / "run2"), "bc": {"train_inputs_from": 11}}),
                 progress=False)
+
+
+def test_add_returns_discounts_each_robots_rewards_to_the_end_of_its_episode():
+    from ir2swarm.train.sac import add_returns
+
+    tr = [{"robot": 0, "reward": 1.0}, {"robot": 1, "reward": 5.0}, {"robot": 0, "reward": 2.0},
+          {"robot": 0, "reward": 4.0}, {"robot": 1, "reward": -1.0}]
+    add_returns(tr, 0.5)
+    assert [t["return"] for t in tr] == [1 + 0.5 * (2 + 0.5 * 4), 5 + 0.5 * -1, 2 + 0.5 * 4, 4.0, -1.0]
+
+
+def sac_rollout(tmp_path, sac_yaml: str):
+    from ir2swarm.train.rollout import Rollouts
+
+    p = tmp_path / "t.yaml"
+    p.write_text(f"network: tiny\nbc: {{teacher: nearest}}\nsac: {sac_yaml}\n")
+    cfg = load_train_config(p)
+    torch.manual_seed(0)
+    spec = {"mode": "sac", "kind": "simple", "map_seed": 3, "seed": 3, "n_robots": 2, "max_steps": 12}
+    return cfg, Rollouts(dataclasses.asdict(cfg)).run(spec)["transitions"]
+
+
+def test_sac_mc_warmup_fits_the_critics_to_the_episode_returns(tmp_path):
+    """`warmup_target: mc`: during the warm-up the critics regress onto each transition's discounted
+    return (stored by the rollout), so they come to predict it; TD targets from fresh target critics
+    would not be the returns."""
+    from ir2swarm.train.sac import SACLearner
+
+    cfg, tr = sac_rollout(tmp_path, "{critic_lr: 0.01, critic_warmup: 1000, warmup_target: mc}")
+    assert {t["robot"] for t in tr} == {0, 1} and all("return" in t for t in tr)
+    learner = SACLearner(PolicyNet(net_config("tiny")), cfg.sac, 30)
+    g = torch.tensor([t["return"] for t in tr])
+
+    def fit_error():
+        with torch.no_grad():
+            q1, _ = learner.critic(collate([t["obs"] for t in tr]))
+        return float(((q1.gather(1, torch.tensor([t["action"] for t in tr])[:, None])[:, 0] - g) ** 2).mean())
+
+    before = fit_error()
+    for _ in range(150):
+        assert "pi_loss" not in learner.update(tr)
+    assert fit_error() < 0.05 * before
+
+
+def test_sac_kl_anchor_is_the_warm_start_and_holds_the_policy_near_it(tmp_path):
+    """`kl_weight`: the anchor is a frozen copy of the policy at its first SAC step (kept across a
+    checkpoint, not retaken from the policy at resume) and the KL term keeps the policy closer to it."""
+    from ir2swarm.train.sac import SACLearner
+
+    def kl_after(weight, steps=30):
+        cfg, tr = sac_rollout(tmp_path, f"{{lr: 0.003, kl_weight: {weight}}}")
+        torch.manual_seed(1)
+        policy = PolicyNet(net_config("tiny"))
+        start = {k: v.clone() for k, v in policy.state_dict().items()}
+        learner = SACLearner(policy, cfg.sac, 30)
+        for _ in range(steps):
+            learner.update(tr)
+        ref = PolicyNet(net_config("tiny"))
+        ref.load_state_dict(start)
+        with torch.no_grad():
+            p, logp = masked_distribution(policy(collate([t["obs"] for t in tr])))
+            _, logp0 = masked_distribution(ref(collate([t["obs"] for t in tr])))
+        return float((p * (logp - logp0)).sum(-1).mean()), learner, start
+
+    free, none_learner, _ = kl_after(0.0)
+    held, learner, start = kl_after(10.0)
+    assert none_learner.anchor is None and free > 0
+    assert held < 0.5 * free
+    assert all(torch.equal(v, learner.anchor.state_dict()[k]) for k, v in start.items())
+    state = learner.state_dict()
+    other = SACLearner(PolicyNet(net_config("tiny")), learner.cfg, 30)
+    other.load_state_dict(state)
+    assert all(torch.equal(v, other.anchor.state_dict()[k]) for k, v in start.items())
+
+
+def test_sac_warmup_target_must_be_td_or_mc(tmp_path):
+    p = tmp_path / "t.yaml"
+    p.write_text("sac: {warmup_target: q}\n")
+    with pytest.raises(ConfigError, match="warmup_target"):
+        load_train_config(p)

@@ -72,6 +72,16 @@ class SACConfig:
     critic_clip: float = 2000.0
     critic_warmup: int = 0  # gradient steps that train only the critics (after a BC warm start)
     bc_weight: float = 0.0  # keeps the policy near the teacher's choice while the critics are young
+    # what the critics regress onto during `critic_warmup`: "td" (the soft TD target, bootstrapped
+    # from young target critics) or "mc" (each transition's discounted return to the end of its
+    # robot's episode, stored by the rollout): critics that predict the warm-started policy's
+    # returns before it moves, instead of chasing their own targets (session 19: the q loss swung
+    # 0.6-145 after 300 TD warm-up steps)
+    warmup_target: str = "td"
+    # weight of KL(policy || anchor) in the policy loss, the anchor being the policy as it was when
+    # its first SAC step came (the warm start): lets the critics improve on the warm start without
+    # pulling it toward the teacher as `bc_weight` does
+    kl_weight: float = 0.0
 
 
 @dataclass
@@ -126,6 +136,10 @@ def load_train_config(path: str | Path | None, overrides: dict | None = None) ->
         for how in cfg.bc.select:
             if parse_candidate(how)[0] == "teacher" and not cfg.bc.teacher:
                 raise ConfigError("bc.select: a teacher candidate needs bc.teacher")
+        if cfg.sac.warmup_target not in ("td", "mc"):
+            raise ConfigError(f"sac.warmup_target: expected td or mc, got {cfg.sac.warmup_target!r}")
+        if cfg.sac.kl_weight < 0:
+            raise ConfigError(f"sac.kl_weight: must be >= 0, got {cfg.sac.kl_weight}")
         if cfg.bc.select_rule not in ("best", "improve"):
             raise ConfigError(f"bc.select_rule: expected best or improve, got {cfg.bc.select_rule!r}")
         if cfg.bc.select_rule == "improve" and not {"teacher", "greedy"} <= set(cfg.bc.select):

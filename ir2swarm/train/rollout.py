@@ -26,6 +26,7 @@ from ir2swarm.maps import generate, load_map
 from ir2swarm.policy import PolicyNet, collate, net_config
 from ir2swarm.train.config import TrainConfig, parse_candidate
 from ir2swarm.train.env import SwarmEnv
+from ir2swarm.train.sac import add_returns
 
 
 def map_name(spec: dict) -> str:
@@ -97,7 +98,7 @@ class Rollouts:
                 for i in live:
                     if pending[i] is not None:  # s' of the previous transition is this step's s
                         transitions.append(pending[i] | {"next": inputs[i]})
-                    pending[i] = {"obs": inputs[i], "action": slots[i], "reward": float(res.rewards[i]),
+                    pending[i] = {"obs": inputs[i], "action": slots[i], "reward": float(res.rewards[i]), "robot": i,
                                   "done": bool(res.done),
                                   "label": labels[i] if teacher and inputs[i].slot_mask[labels[i]] else -1}
             if end:
@@ -108,6 +109,7 @@ class Rollouts:
                     # done: no bootstrap; truncated: bootstrap from the last observation seen
                     last = preps[i].inputs if preps[i] is not None and not p["done"] else p["obs"]
                     transitions.append(p | {"next": last})
+            add_returns(transitions, cfg.sac.gamma)
         metrics = env.metrics()
         metrics.update({"return": float(ret.mean()), "decisions": decisions, "n_robots": env.n_robots,
                         "teacher_agreement": agree / decisions if teacher and decisions else None,

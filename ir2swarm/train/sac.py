@@ -4,7 +4,9 @@ Discrete SAC (Christodoulou 2019): twin Q critics scoring every slot, hard-copie
 the soft value of s' taken in expectation over the policy (no sampling), automatic entropy tuning
 toward `target_entropy_scale * ln K`, gradient clipping per network. An optional behaviour-cloning
 term keeps the policy near the teacher's slot while the critics are still young after a BC warm
-start (`bc_weight`), and `critic_warmup` trains the critics alone first.
+start (`bc_weight`), and `critic_warmup` trains the critics alone first (on the TD target or on
+Monte-Carlo returns, `warmup_target`). `kl_weight` keeps the policy near its own warm start
+(KL to a frozen copy taken at its first SAC step) instead of near the teacher.
 """
 
 from __future__ import annotations
@@ -84,6 +86,7 @@ class SACLearner:
         self.pi_opt = torch.optim.Adam(policy.parameters(), lr=cfg.lr)
         self.q_opt = torch.optim.Adam(self.critic.parameters(), lr=cfg.lr if cfg.critic_lr is None else cfg.critic_lr)
         self.a_opt = torch.optim.Adam([self.log_alpha], lr=cfg.alpha_lr)
+        self.anchor: PolicyNet | None = None  # `kl_weight`: the policy at its first SAC step
         self.updates = 0
 
     def update(self, items: list) -> dict:
@@ -95,12 +98,16 @@ class SACLearner:
         done = torch.as_tensor([t["done"] for t in items], dtype=torch.float32)
         alpha = self.log_alpha.exp().detach()
 
+        warming = self.updates < cfg.critic_warmup
         with torch.no_grad():
-            p2, logp2 = masked_distribution(self.policy(s2))
-            tq1, tq2 = self.target(s2)
-            tq = torch.minimum(tq1, tq2).masked_fill(~s2["slot_mask"], 0.0)
-            v2 = (p2 * (tq - alpha * logp2)).sum(-1)
-            y = r + cfg.gamma * (1.0 - done) * v2
+            if warming and cfg.warmup_target == "mc":
+                y = torch.as_tensor([t["return"] for t in items], dtype=torch.float32)
+            else:
+                p2, logp2 = masked_distribution(self.policy(s2))
+                tq1, tq2 = self.target(s2)
+                tq = torch.minimum(tq1, tq2).masked_fill(~s2["slot_mask"], 0.0)
+                v2 = (p2 * (tq - alpha * logp2)).sum(-1)
+                y = r + cfg.gamma * (1.0 - done) * v2
         q1, q2 = self.critic(s)
         q1a, q2a = q1.gather(1, a[:, None])[:, 0], q2.gather(1, a[:, None])[:, 0]
         q_loss = F.mse_loss(q1a, y) + F.mse_loss(q2a, y)
@@ -110,7 +117,9 @@ class SACLearner:
         self.q_opt.step()
 
         out = {"q_loss": q_loss.item(), "q_mean": q1a.mean().item(), "alpha": alpha.item()}
-        if self.updates >= cfg.critic_warmup:
+        if not warming:
+            if cfg.kl_weight > 0 and self.anchor is None:
+                self.anchor = copy.deepcopy(self.policy).requires_grad_(False)
             logits = self.policy(s)
             p, logp = masked_distribution(logits)
             with torch.no_grad():
@@ -121,6 +130,12 @@ class SACLearner:
             if cfg.bc_weight > 0 and (labels >= 0).any():
                 keep = labels >= 0
                 pi_loss = pi_loss + cfg.bc_weight * F.cross_entropy(logits[keep], labels[keep])
+            if self.anchor is not None and cfg.kl_weight > 0:
+                with torch.no_grad():
+                    _, logp0 = masked_distribution(self.anchor(s))
+                kl = (p * (logp - logp0)).sum(-1).mean()  # masked slots: p = 0 there
+                pi_loss = pi_loss + cfg.kl_weight * kl
+                out["kl_anchor"] = kl.item()
             self.pi_opt.zero_grad()
             pi_loss.backward()
             torch.nn.utils.clip_grad_norm_(self.policy.parameters(), cfg.policy_clip)
@@ -139,7 +154,8 @@ class SACLearner:
     def state_dict(self) -> dict:
         return {"critic": self.critic.state_dict(), "target": self.target.state_dict(),
                 "log_alpha": self.log_alpha.detach().clone(), "pi_opt": self.pi_opt.state_dict(),
-                "q_opt": self.q_opt.state_dict(), "a_opt": self.a_opt.state_dict(), "updates": self.updates}
+                "q_opt": self.q_opt.state_dict(), "a_opt": self.a_opt.state_dict(), "updates": self.updates,
+                "anchor": self.anchor.state_dict() if self.anchor is not None else None}
 
     def load_state_dict(self, state: dict) -> None:
         self.critic.load_state_dict(state["critic"])
@@ -150,3 +166,21 @@ class SACLearner:
         self.q_opt.load_state_dict(state["q_opt"])
         self.a_opt.load_state_dict(state["a_opt"])
         self.updates = int(state["updates"])
+        self.anchor = None
+        if state.get("anchor") is not None:  # the warm start, not the policy at resume time
+            self.anchor = copy.deepcopy(self.policy).requires_grad_(False)
+            self.anchor.load_state_dict(state["anchor"])
+
+
+def add_returns(transitions: list[dict], gamma: float) -> None:
+    """Set each transition's "return": the discounted sum of its robot's rewards from it to the
+    end of the episode (`warmup_target: mc`). Transitions carry "robot" and come in time order per
+    robot, as a rollout appends them. A truncated episode's return stops at its last step."""
+    by_robot: dict[int, list[dict]] = {}
+    for t in transitions:
+        by_robot.setdefault(t["robot"], []).append(t)
+    for items in by_robot.values():
+        g = 0.0
+        for t in reversed(items):
+            g = t["reward"] + gamma * g
+            t["return"] = g
