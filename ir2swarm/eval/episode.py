@@ -93,7 +93,7 @@ def run_episode(gt: GroundTruth, planner: str, cfg: Config, seed: int,
         "plan_ms": statistics.median(plan_ms) if plan_ms else 0.0,
         "connected_fraction": float(np.mean(connected_pairs)) if connected_pairs else 1.0,
         # the longest time (steps) any robot spent out of contact with every teammate: the long
-        # episodes are mostly a robot alone for 75-180 steps re-exploring what the team holds
+        # episodes are mostly a robot alone for 74-182 steps re-exploring what the team holds
         "alone_max": max(alone_max),
         "collisions": sum(r.collisions for r in sim.robots),
     }
