@@ -618,3 +618,22 @@ def test_sac_warmup_target_must_be_td_or_mc(tmp_path):
     p.write_text("sac: {warmup_target: q}\n")
     with pytest.raises(ConfigError, match="warmup_target"):
         load_train_config(p)
+
+
+def test_sac_without_a_teacher_trains_validates_and_resumes_its_anchor(tmp_path):
+    """Stage 2z's shape: no teacher (no DAgger, no BC term, no teacher line on the curve), critics
+    warmed up on Monte-Carlo returns, then the policy held by the KL anchor; a resumed run keeps the
+    anchor it had. Behaviour cloning without a teacher is refused when the config loads."""
+    over = {"out": str(tmp_path / "run"), "bc": {"teacher": "", "episodes": 0},
+            "sac": {"episodes": 4, "warmup_target": "mc", "critic_warmup": 2, "kl_weight": 1.0, "bc_weight": 0.0}}
+    cfg = load_train_config(SMOKE, over)
+    trainer = Trainer(cfg, progress=False)
+    trainer.run()
+    rows = list(csv.DictReader(open(tmp_path / "run" / "log.csv")))
+    assert {r["phase"] for r in rows} == {"sac", "val"} and all(not r["teacher_val_distance"] for r in rows)
+    assert trainer.sac.updates > 2 and trainer.sac.anchor is not None
+    resumed = Trainer(cfg, resume=True, progress=False)
+    for k, v in trainer.sac.anchor.state_dict().items():
+        assert torch.equal(v, resumed.sac.anchor.state_dict()[k])
+    with pytest.raises(ConfigError, match="needs bc.teacher"):
+        load_train_config(SMOKE, {"bc": {"teacher": ""}})

@@ -136,6 +136,8 @@ def load_train_config(path: str | Path | None, overrides: dict | None = None) ->
         for how in cfg.bc.select:
             if parse_candidate(how)[0] == "teacher" and not cfg.bc.teacher:
                 raise ConfigError("bc.select: a teacher candidate needs bc.teacher")
+        if cfg.bc.episodes > 0 and not cfg.bc.teacher:
+            raise ConfigError("bc.episodes: behaviour cloning needs bc.teacher")
         if cfg.sac.warmup_target not in ("td", "mc"):
             raise ConfigError(f"sac.warmup_target: expected td or mc, got {cfg.sac.warmup_target!r}")
         if cfg.sac.kl_weight < 0:

@@ -305,7 +305,7 @@ class Trainer:
         previous = {sig: signal.signal(sig, self._request_stop) for sig in (signal.SIGINT, signal.SIGTERM)}
         try:
             pool.set_weights(self.policy)
-            if self.val_reference is None and self.cfg.validation.episodes > 0:
+            if self.val_reference is None and self.cfg.validation.episodes > 0 and self.cfg.bc.teacher:
                 self.val_reference = self.teacher_reference()
             if not self.last_val and self.cfg.validation.episodes > 0:
                 self.validate(pool)
