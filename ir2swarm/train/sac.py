@@ -130,7 +130,7 @@ class SACLearner:
             if cfg.bc_weight > 0 and (labels >= 0).any():
                 keep = labels >= 0
                 pi_loss = pi_loss + cfg.bc_weight * F.cross_entropy(logits[keep], labels[keep])
-            if self.anchor is not None and cfg.kl_weight > 0:
+            if cfg.kl_weight > 0:  # the anchor exists: taken above
                 with torch.no_grad():
                     _, logp0 = masked_distribution(self.anchor(s))
                 kl = (p * (logp - logp0)).sum(-1).mean()  # masked slots: p = 0 there
