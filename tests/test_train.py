@@ -424,6 +424,101 @@ def test_a_select_phase_trains_and_logs_its_winners(tmp_path):
     assert all(np.isfinite(float(r["bc_loss"])) for r in rows)
 
 
+def _branch_worker(tmp_path, network="tiny", **bc):
+    from ir2swarm.train.rollout import Rollouts
+
+    p = tmp_path / "branch.yaml"
+    p.write_text(f"network: {network}\nbc: {{teacher: ''}}\n")
+    cfg = load_train_config(p, {"bc": bc})
+    return Rollouts(dataclasses.asdict(cfg))
+
+
+def test_branch_labels_each_drawn_decision_with_the_slot_whose_episode_scored_best(tmp_path):
+    from ir2swarm.train.rollout import episode_score
+
+    worker = _branch_worker(tmp_path, branch_states=4, branch_slots=2, branch_anchor=3)
+    spec = {"mode": "branch", "kind": "simple", "map_seed": 5, "seed": 5, "n_robots": 2, "max_steps": 16}
+    out = worker.run(spec)
+    m = out["metrics"]
+    # the replay is the first pass's episode, so the greedy slot's score is the episode's own
+    assert m["replay_matches"] and m["mismatched"] == 0
+    assert m["branched"] == 4 == len(m["labelled"]) and m["branches"] <= 8
+    assert len(out["samples"]) == 4 + 3 and all(bool(x.slot_mask[a]) for x, a in out["samples"])
+    base = (bool(m["success"]), m["distance_max"], min(m["explored"]))
+    changed = 0
+    for rec in m["labelled"]:
+        assert rec["tried"] and rec["greedy"] not in rec["tried"]
+        for alt, outcome in rec["tried"].items():
+            # each branch, played on a copy of the environment, is the episode a from-scratch
+            # replay with that one decision changed gives (the copy shares no state with the main
+            # episode, and the main episode did not move when the branch was played)
+            def force(k, i, env, preps, slots, logits, rec=rec, alt=alt):
+                if env.sim.step_count == rec["step"] and i == rec["robot"]:
+                    slots[i] = alt
+
+            replay, _ = worker.greedy_branch_pass(spec, force)
+            assert (bool(replay["success"]), replay["distance_max"], min(replay["explored"])) == outcome
+        # margin 0: the label is the best-scoring slot, the greedy one on a tie
+        outcomes = {rec["greedy"]: base, **rec["tried"]}
+        score = {a: episode_score({"success": s, "distance_max": d, "explored": [e]}) for a, (s, d, e) in outcomes.items()}
+        assert score[rec["label"]] == max(score.values())
+        assert rec["label"] == rec["greedy"] or score[rec["label"]] > score[rec["greedy"]]
+        changed += rec["label"] != rec["greedy"]
+    assert changed > 0  # this map and seed relabel (so the check above is not vacuous)
+    assert m["relabelled"] == changed
+    again = worker.run(spec)
+    assert [a for _, a in again["samples"]] == [a for _, a in out["samples"]]  # seeded draws, deterministic episodes
+
+
+def test_branch_draws_only_decisions_of_robots_alone_long_enough(tmp_path):
+    spec = {"mode": "branch", "kind": "simple", "map_seed": 5, "seed": 5, "n_robots": 2, "max_steps": 16}
+    m = _branch_worker(tmp_path, branch_states=4, branch_alone=1000, branch_anchor=2).run(spec)["metrics"]
+    assert m["eligible"] == m["branched"] == m["branches"] == 0 and m["decisions"] == 2
+
+
+def test_branch_margin_keeps_the_greedy_slot_unless_an_alternative_saves_more(tmp_path):
+    # the shipped model finishes this small map; one drawn decision has an alternative 18.4 cells
+    # shorter (both episodes succeed)
+    policy, _ = load_model(Path(__file__).resolve().parents[1] / "models" / "ir2.pt")
+    spec = {"mode": "branch", "kind": "simple", "map_seed": 6, "seed": 6, "n_robots": 2, "max_steps": 80}
+    labels, greedy_d = {}, {}
+    for margin in (10.0, 30.0):
+        worker = _branch_worker(tmp_path, network="small-12", branch_states=3, branch_margin=margin)
+        worker.set_weights(policy.state_dict())
+        m = worker.run(spec)["metrics"]
+        assert m["success"]
+        labels[margin], greedy_d[margin] = [(r["label"], r["greedy"], r["tried"]) for r in m["labelled"]], m["distance_max"]
+    assert greedy_d[10.0] == greedy_d[30.0]  # the same greedy episode and draws: only the margin differs
+    saving = [(lab, greedy, greedy_d[10.0] - tried[lab][1]) for lab, greedy, tried in labels[10.0] if lab != greedy]
+    assert len(saving) == 1 and 10.0 < saving[0][2] < 30.0
+    assert all(lab == greedy for lab, greedy, _ in labels[30.0])
+
+
+def test_branch_config_is_checked_and_needs_no_teacher(tmp_path):
+    p = tmp_path / "t.yaml"
+    p.write_text("bc: {teacher: '', episodes: 3, branch_states: 2}\n")
+    assert load_train_config(p).bc.branch_states == 2
+    for text, match in [("bc: {teacher: '', episodes: 3}\n", "needs bc.teacher"),
+                        ("bc: {branch_states: 2, select: [teacher, greedy]}\n", "choose one"),
+                        ("bc: {branch_states: 2, branch_slots: 0}\n", "branch_slots"),
+                        ("bc: {branch_states: -1}\n", "must be >= 0")]:
+        p.write_text(text)
+        with pytest.raises(ConfigError, match=match):
+            load_train_config(p)
+
+
+def test_a_branch_phase_trains_and_logs_its_relabelled_decisions(tmp_path):
+    cfg = load_train_config(SMOKE, {"out": str(tmp_path / "run"), "bc": {"teacher": "", "branch_states": 2, "branch_anchor": 2},
+                                    "sac": {"episodes": 0}})
+    trainer = Trainer(cfg, progress=False)
+    before = _params(trainer.policy)
+    trainer.run()
+    assert any(not torch.equal(before[k], trainer.policy.state_dict()[k]) for k in before)
+    rows = [r for r in csv.DictReader(open(tmp_path / "run" / "log.csv")) if r["phase"] == "bc"]
+    assert len(rows) == cfg.bc.episodes and all(0 <= int(r["relabelled"]) <= 2 for r in rows)
+    assert all(np.isfinite(float(r["bc_loss"])) for r in rows)
+
+
 def test_sac_transitions_carry_the_no_idle_stay_mask(tmp_path):
     from ir2swarm.policy import collate, masked_distribution
     from ir2swarm.train.rollout import Rollouts

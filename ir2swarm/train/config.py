@@ -48,6 +48,17 @@ class BCConfig:
     # (None = everything): fits a new input (claim_lower, 11) to a model trained without it and
     # moves nothing that model learnt (whole-network DAgger from the soup drifted, session 18)
     train_inputs_from: Optional[int] = None
+    # Policy improvement by branch rollouts instead of DAgger (mode "branch", on when
+    # branch_states > 0; no teacher needed): in the student's greedy episode, `branch_states`
+    # decisions drawn at random are re-played from a copy of the simulator with each of the
+    # `branch_slots` next most likely slots, everyone greedy after; the slot whose episode scores
+    # best (success, then the least D) is that decision's label. The greedy slot keeps it unless an
+    # alternative saves more than `branch_margin` cells of D.
+    branch_states: int = 0
+    branch_alone: int = 0  # draw only decisions of a robot out of contact for >= this many steps
+    branch_slots: int = 1
+    branch_margin: float = 0.0
+    branch_anchor: int = 0  # other decisions of the greedy episode kept with the greedy slot as label
 
 
 @dataclass
@@ -136,8 +147,15 @@ def load_train_config(path: str | Path | None, overrides: dict | None = None) ->
         for how in cfg.bc.select:
             if parse_candidate(how)[0] == "teacher" and not cfg.bc.teacher:
                 raise ConfigError("bc.select: a teacher candidate needs bc.teacher")
-        if cfg.bc.episodes > 0 and not cfg.bc.teacher:
-            raise ConfigError("bc.episodes: behaviour cloning needs bc.teacher")
+        b = cfg.bc
+        if b.episodes > 0 and not b.teacher and b.branch_states <= 0:
+            raise ConfigError("bc.episodes: behaviour cloning needs bc.teacher (or bc.branch_states > 0)")
+        if b.branch_states < 0 or b.branch_alone < 0 or b.branch_anchor < 0 or b.branch_margin < 0:
+            raise ConfigError("bc.branch_states, branch_alone, branch_anchor, branch_margin: must be >= 0")
+        if b.branch_states > 0 and b.branch_slots < 1:
+            raise ConfigError(f"bc.branch_slots: must be >= 1, got {b.branch_slots}")
+        if b.branch_states > 0 and b.select:
+            raise ConfigError("bc.branch_states and bc.select: choose one way of labelling")
         if cfg.sac.warmup_target not in ("td", "mc"):
             raise ConfigError(f"sac.warmup_target: expected td or mc, got {cfg.sac.warmup_target!r}")
         if cfg.sac.kl_weight < 0:

@@ -13,10 +13,16 @@ calls it in-process (`workers: 0`, tests). Modes:
           won); `improve` keeps DAgger on the greedy episode and adds a sampled episode's moves
           where it beat both the teacher and the greedy student (expert iteration: selection is
           a policy-improvement step that imitation of the teacher alone is not)
+  branch  policy improvement by rollouts (Bertsekas' rollout algorithm, with the simulator as the
+          model): the student's greedy episode, then some of its decisions re-played from a copy of
+          the simulator with other slots, everyone greedy after; each such decision is labelled
+          with the slot whose episode scored best (`bc.branch_*`). No teacher: the labels can go
+          past any planner the student imitated, one decision at a time
 """
 
 from __future__ import annotations
 
+import copy
 import time
 
 import numpy as np
@@ -55,6 +61,8 @@ class Rollouts:
             self.set_weights(state)
         if spec["mode"] == "select":
             return self.run_select(spec)
+        if spec["mode"] == "branch":
+            return self.run_branch(spec)
         t0 = time.perf_counter()
         mode = spec["mode"]
         cfg = self.cfg
@@ -188,6 +196,115 @@ class Rollouts:
                         "teacher_agreement": agree / len(samples) if labelled and samples else None,
                         "map": map_name(spec)})
         return samples, metrics
+
+
+    # -- policy improvement by branch rollouts ----------------------------------------------------
+    def run_branch(self, spec: dict) -> dict:
+        """The greedy episode twice: the first pass finds the decisions that may be branched (the
+        policy's own, with a second slot open, by a robot out of contact for >= bc.branch_alone
+        steps) and draws `bc.branch_states` of them; the replay (the simulator and the greedy policy
+        are deterministic, so it is the same episode) copies the whole environment at each drawn
+        decision and plays every alternative slot to the end of the episode. The greedy slot's
+        score is the episode's own. Returns (observation, best slot) for the drawn decisions and
+        (observation, greedy slot) for `bc.branch_anchor` others."""
+        t0 = time.perf_counter()
+        b = self.cfg.bc
+        first_metrics, decisions = self.greedy_branch_pass(spec)
+        rng = np.random.default_rng([int(spec["seed"]), 0xB4A])
+        eligible = [k for k, (_, _, ok) in enumerate(decisions) if ok]
+        drawn = set(rng.choice(eligible, size=min(b.branch_states, len(eligible)), replace=False).tolist()) if eligible else set()
+        rest = [k for k in range(len(decisions)) if k not in drawn]
+        anchors = set(rng.choice(rest, size=min(b.branch_anchor, len(rest)), replace=False).tolist()) if rest else set()
+        base = episode_score(first_metrics)
+        samples, gains, labelled = [], [], []
+        counts = {"branches": 0, "mismatched": 0}
+
+        def at_decision(k: int, i: int, env: SwarmEnv, preps: list, slots: list[int], logits_of: dict) -> None:
+            if k >= len(decisions) or decisions[k][1] != i:  # the replay left the first pass's episode
+                counts["mismatched"] += 1
+                return
+            if k in anchors:
+                samples.append((preps[i].inputs, slots[i]))
+            if k not in drawn:
+                return
+            row = logits_of[i]
+            order = [int(a) for a in torch.argsort(row, descending=True).tolist() if torch.isfinite(row[a])]
+            best_slot, best_score, best_d = slots[i], base, first_metrics["distance_max"]
+            tried = {}
+            for alt in [a for a in order if a != slots[i]][: b.branch_slots]:
+                env2 = copy.deepcopy(env, {id(self.policy): self.policy})
+                trial = list(slots)
+                trial[i] = alt
+                m = self.play_greedy(env2, trial)
+                counts["branches"] += 1
+                tried[alt] = (bool(m["success"]), m["distance_max"], min(m["explored"]))
+                both_succeed = m["success"] and best_score[0]
+                if episode_score(m) > best_score and (not both_succeed or m["distance_max"] < best_d - b.branch_margin):
+                    best_slot, best_score, best_d = alt, episode_score(m), m["distance_max"]
+            if best_slot != slots[i]:
+                gains.append(first_metrics["distance_max"] - best_d)
+            samples.append((preps[i].inputs, best_slot))
+            labelled.append({"step": decisions[k][0], "robot": i, "greedy": slots[i], "label": best_slot, "tried": tried})
+
+        metrics = self.greedy_branch_pass(spec, at_decision)[0]
+        metrics.update({"relabelled": len(gains), "branched": len(drawn), "eligible": len(eligible), **counts,
+                        "replay_matches": metrics["distance_max"] == first_metrics["distance_max"] and not counts["mismatched"],
+                        "relabel_gain_mean": float(np.mean(gains)) if gains else 0.0,
+                        "decisions": len(samples), "labelled": labelled, "wall_s": time.perf_counter() - t0})
+        return {"spec": spec, "metrics": metrics, "samples": samples, "transitions": []}
+
+    def greedy_branch_pass(self, spec: dict, at_decision=None) -> tuple[dict, list]:
+        """The student's greedy episode on `spec`; its decisions in order as (step, robot,
+        eligible for a branch), each handed to `at_decision(k, robot, env, preps, slots, logits)`
+        before the step is taken (`logits`: robot -> its allowed logits; the step takes `slots` as
+        the hook leaves them)."""
+        cfg = self.cfg
+        env = SwarmEnv(cfg.env_config(spec.get("max_steps"), spec.get("kind")), cfg.reward, map_surplus=cfg.map_surplus,
+                       policy=self.policy)
+        preps = env.reset(load_episode_map(spec), int(spec["n_robots"]), int(spec["seed"]))
+        alone = [0] * env.n_robots
+        decisions: list[tuple[int, int, bool]] = []
+        ret = np.zeros(env.n_robots)
+        step = 0
+        while True:
+            slots, logits_of = self.greedy_slots(env, preps)
+            for i in logits_of:
+                if policy_decides(preps[i]):
+                    open_slots = int(torch.isfinite(logits_of[i]).sum())
+                    decisions.append((step, i, open_slots > 1 and alone[i] >= self.cfg.bc.branch_alone))
+                    if at_decision is not None:
+                        at_decision(len(decisions) - 1, i, env, preps, slots, logits_of)
+            res = env.step(slots)
+            ret += res.rewards
+            step += 1
+            if env.n_robots > 1:
+                solo = {c[0] for c in res.info.components if len(c) == 1}
+                alone = [a + 1 if i in solo else 0 for i, a in enumerate(alone)]
+            if res.done or res.truncated:
+                break
+            preps = env.observe()
+        metrics = env.metrics()
+        metrics.update({"return": float(ret.mean()), "n_robots": env.n_robots, "teacher_agreement": None, "map": map_name(spec)})
+        return metrics, decisions
+
+    def play_greedy(self, env: SwarmEnv, slots: list[int]) -> dict:
+        """Take `slots` now, then the greedy policy for every robot to the end; the episode's metrics."""
+        while True:
+            res = env.step(slots)
+            if res.done or res.truncated:
+                return env.metrics()
+            slots, _ = self.greedy_slots(env, env.observe())
+
+    def greedy_slots(self, env: SwarmEnv, preps: list) -> tuple[list[int], dict]:
+        """Every robot's greedy slot (0 where it has no decision) and robot -> its allowed logits."""
+        live = [i for i, p in enumerate(preps) if p is not None]
+        slots = [0] * env.n_robots
+        if not live:
+            return slots, {}
+        logits = self.allowed_logits(env, preps, live, [preps[i].inputs for i in live])
+        for i, row in zip(live, logits):
+            slots[i] = int(row.argmax())
+        return slots, dict(zip(live, logits))
 
 
 def policy_decides(prep) -> bool:

@@ -36,7 +36,8 @@ from ir2swarm.train.sac import BCLearner, SACLearner, SampleBuffer
 CHECKPOINT_FORMAT = 1
 LOG_FIELDS = ["wall_s", "stage", "phase", "episode", "updates", "map", "n_robots", "return", "success", "steps",
               "distance_max", "beta", "teacher_agreement", "bc_loss", "bc_acc", "q_loss", "pi_loss", "alpha",
-              "entropy", "val_success", "val_distance", "teacher_val_distance", "winner"]
+              "entropy", "val_success", "val_distance", "teacher_val_distance", "winner",
+              "relabelled"]
 _TRAIN_TAG = 0x1C2  # first word of every training seed: a stream of its own
 
 
@@ -354,7 +355,7 @@ class Trainer:
     def rollout_spec(self, index: int) -> dict:
         spec = episode_spec(self.cfg, index, self.folder_files)
         if self.phase(index) == "bc":
-            spec["mode"] = "select" if self.cfg.bc.select else "dagger"
+            spec["mode"] = "select" if self.cfg.bc.select else "branch" if self.cfg.bc.branch_states > 0 else "dagger"
         else:
             spec["mode"] = "sac"
         spec["beta"] = self.beta(index)
@@ -380,7 +381,7 @@ class Trainer:
                "updates": self.updates, "map": m["map"], "n_robots": m["n_robots"], "return": round(m["return"], 3),
                "success": int(m["success"]), "steps": m["steps"], "distance_max": m["distance_max"],
                "beta": round(spec.get("beta", 0.0), 3), "teacher_agreement": m.get("teacher_agreement"),
-               "winner": m.get("winner"),
+               "winner": m.get("winner"), "relabelled": m.get("relabelled"),
                **{k: round(v, 5) for k, v in stats.items()}}
         self.log(row)
         self.show(row)
