@@ -68,8 +68,7 @@ def run_episode(gt: GroundTruth, planner: str, cfg: Config, seed: int,
         if n > 1:
             linked = sum(len(c) * (len(c) - 1) // 2 for c in info.components)
             connected_pairs.append(linked / (n * (n - 1) // 2))
-            solo = {c[0] for c in info.components if len(c) == 1}
-            alone_run = [a + 1 if i in solo else 0 for i, a in enumerate(alone_run)]
+            alone_run = alone_steps(alone_run, info.components)
             alone_max = [max(m, a) for m, a in zip(alone_max, alone_run)]
         if on_step is not None:
             on_step(sim, info)
@@ -97,3 +96,9 @@ def run_episode(gt: GroundTruth, planner: str, cfg: Config, seed: int,
         "alone_max": max(alone_max),
         "collisions": sum(r.collisions for r in sim.robots),
     }
+
+
+def alone_steps(alone: list[int], components: list[list[int]]) -> list[int]:
+    """Each robot's count of consecutive steps without any link, after a step with these components."""
+    solo = {c[0] for c in components if len(c) == 1}
+    return [a + 1 if i in solo else 0 for i, a in enumerate(alone)]

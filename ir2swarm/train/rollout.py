@@ -28,6 +28,7 @@ import time
 import numpy as np
 import torch
 
+from ir2swarm.eval.episode import alone_steps
 from ir2swarm.maps import generate, load_map
 from ir2swarm.policy import PolicyNet, collate, net_config
 from ir2swarm.train.config import TrainConfig, parse_candidate
@@ -197,7 +198,6 @@ class Rollouts:
                         "map": map_name(spec)})
         return samples, metrics
 
-
     # -- policy improvement by branch rollouts ----------------------------------------------------
     def run_branch(self, spec: dict) -> dict:
         """The greedy episode twice: the first pass finds the decisions that may be branched (the
@@ -265,21 +265,17 @@ class Rollouts:
         alone = [0] * env.n_robots
         decisions: list[tuple[int, int, bool]] = []
         ret = np.zeros(env.n_robots)
-        step = 0
         while True:
             slots, logits_of = self.greedy_slots(env, preps)
             for i in logits_of:
                 if policy_decides(preps[i]):
                     open_slots = int(torch.isfinite(logits_of[i]).sum())
-                    decisions.append((step, i, open_slots > 1 and alone[i] >= self.cfg.bc.branch_alone))
+                    decisions.append((env.sim.step_count, i, open_slots > 1 and alone[i] >= self.cfg.bc.branch_alone))
                     if at_decision is not None:
                         at_decision(len(decisions) - 1, i, env, preps, slots, logits_of)
             res = env.step(slots)
             ret += res.rewards
-            step += 1
-            if env.n_robots > 1:
-                solo = {c[0] for c in res.info.components if len(c) == 1}
-                alone = [a + 1 if i in solo else 0 for i, a in enumerate(alone)]
+            alone = alone_steps(alone, res.info.components)
             if res.done or res.truncated:
                 break
             preps = env.observe()
