@@ -430,6 +430,7 @@ def _branch_worker(tmp_path, network="tiny", **bc):
     p = tmp_path / "branch.yaml"
     p.write_text(f"network: {network}\nbc: {{teacher: ''}}\n")
     cfg = load_train_config(p, {"bc": bc})
+    torch.manual_seed(0)  # the tiny network's initial weights
     return Rollouts(dataclasses.asdict(cfg))
 
 
@@ -437,13 +438,16 @@ def test_branch_labels_each_drawn_decision_with_the_slot_whose_episode_scored_be
     from ir2swarm.train.rollout import episode_score
 
     worker = _branch_worker(tmp_path, branch_states=4, branch_slots=2, branch_anchor=3)
-    spec = {"mode": "branch", "kind": "simple", "map_seed": 5, "seed": 5, "n_robots": 2, "max_steps": 16}
+    spec = {"mode": "branch", "kind": "simple", "map_seed": 8, "seed": 8, "n_robots": 2, "max_steps": 16}
     out = worker.run(spec)
     m = out["metrics"]
     # the replay is the first pass's episode, so the greedy slot's score is the episode's own
     assert m["replay_matches"] and m["mismatched"] == 0
     assert m["branched"] == 4 == len(m["labelled"]) and m["branches"] <= 8
     assert len(out["samples"]) == 4 + 3 and all(bool(x.slot_mask[a]) for x, a in out["samples"])
+    # the samples carry the action set the robot had: staying with utility left is closed
+    # (stay_with_utility: false), so slot 0, the current node, is out of their masks
+    assert any(not x.slot_mask[0] for x, _ in out["samples"])
     base = (bool(m["success"]), m["distance_max"], min(m["explored"]))
     changed = 0
     for rec in m["labelled"]:

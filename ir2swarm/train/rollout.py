@@ -223,8 +223,11 @@ class Rollouts:
             if k >= len(decisions) or decisions[k][1] != i:  # the replay left the first pass's episode
                 counts["mismatched"] += 1
                 return
+            # the label is a slot the robot may take now: the inputs carry that action set (as SAC's
+            # do), so cross-entropy does not push down a closed slot the raw logits rank first
+            inputs = env.students[i].action_input(preps[i])
             if k in anchors:
-                samples.append((preps[i].inputs, slots[i]))
+                samples.append((inputs, slots[i]))
             if k not in drawn:
                 return
             row = logits_of[i]
@@ -243,7 +246,7 @@ class Rollouts:
                     best_slot, best_score, best_d = alt, episode_score(m), m["distance_max"]
             if best_slot != slots[i]:
                 gains.append(first_metrics["distance_max"] - best_d)
-            samples.append((preps[i].inputs, best_slot))
+            samples.append((inputs, best_slot))
             labelled.append({"step": decisions[k][0], "robot": i, "greedy": slots[i], "label": best_slot, "tried": tried})
 
         metrics = self.greedy_branch_pass(spec, at_decision)[0]
