@@ -358,7 +358,8 @@ class Trainer:
             spec["mode"] = "select" if self.cfg.bc.select else "branch" if self.cfg.bc.branch_states > 0 else "dagger"
         else:
             spec["mode"] = "sac"
-        spec["beta"] = self.beta(index)
+        if spec["mode"] == "dagger":  # the only mode where the teacher takes the wheel
+            spec["beta"] = self.beta(index)
         return spec
 
     def ingest(self, result: dict) -> None:
