@@ -77,10 +77,7 @@ def main() -> None:
     for k in range(first, last):
         spec = episode_spec(cfg, k, None)
         base, decisions = worker.greedy_branch_pass(spec)
-        rng = np.random.default_rng([int(spec["seed"]), 0xB4A])  # the draw run_branch makes
-        eligible = [j for j, (_, _, ok) in enumerate(decisions) if ok]
-        drawn = rng.choice(eligible, size=min(12, len(eligible)), replace=False).tolist() if eligible else []
-        drawn = set(drawn[:4])  # 9 episodes each: 4 of the 12
+        drawn = set(worker.branch_draws(spec, decisions)[1][:4])  # 9 episodes each: 4 of run_branch's 12
 
         def at_decision(j, i, env, preps, slots, logits, k=k, base=base, drawn=drawn):
             if j not in drawn:

@@ -210,11 +210,8 @@ class Rollouts:
         t0 = time.perf_counter()
         b = self.cfg.bc
         first_metrics, decisions = self.greedy_branch_pass(spec)
-        rng = np.random.default_rng([int(spec["seed"]), 0xB4A])
-        eligible = [k for k, (_, _, ok) in enumerate(decisions) if ok]
-        drawn = set(rng.choice(eligible, size=min(b.branch_states, len(eligible)), replace=False).tolist()) if eligible else set()
-        rest = [k for k in range(len(decisions)) if k not in drawn]
-        anchors = set(rng.choice(rest, size=min(b.branch_anchor, len(rest)), replace=False).tolist()) if rest else set()
+        eligible, drawn, anchors = self.branch_draws(spec, decisions)
+        drawn, anchors = set(drawn), set(anchors)
         base = episode_score(first_metrics)
         samples, gains, labelled = [], [], []
         counts = {"branches": 0, "mismatched": 0}
@@ -255,6 +252,17 @@ class Rollouts:
                         "relabel_gain_mean": float(np.mean(gains)) if gains else 0.0,
                         "decisions": len(samples), "labelled": labelled, "wall_s": time.perf_counter() - t0})
         return {"spec": spec, "metrics": metrics, "samples": samples, "transitions": []}
+
+    def branch_draws(self, spec: dict, decisions: list) -> tuple[list[int], list[int], list[int]]:
+        """Indices into the greedy pass's `decisions`: the eligible ones, `bc.branch_states` of
+        them drawn (in draw order) and `bc.branch_anchor` of the rest, from the episode's seed."""
+        b = self.cfg.bc
+        rng = np.random.default_rng([int(spec["seed"]), 0xB4A])
+        eligible = [k for k, (_, _, ok) in enumerate(decisions) if ok]
+        drawn = rng.choice(eligible, size=min(b.branch_states, len(eligible)), replace=False).tolist() if eligible else []
+        rest = [k for k in range(len(decisions)) if k not in set(drawn)]
+        anchors = rng.choice(rest, size=min(b.branch_anchor, len(rest)), replace=False).tolist() if rest else []
+        return eligible, drawn, anchors
 
     def greedy_branch_pass(self, spec: dict, at_decision=None) -> tuple[dict, list]:
         """The student's greedy episode on `spec`; its decisions in order as (step, robot,
