@@ -257,6 +257,26 @@ def test_init_from_a_model_with_fewer_inputs_widens_it_and_scores_as_it_did(tmp_
                                           "init_from": str(source)}), progress=False)
 
 
+def test_init_critics_from_takes_another_run_s_critics_and_refuses_a_model_file(tmp_path):
+    torch.manual_seed(4)
+    donor = Trainer(load_train_config(SMOKE, {"out": str(tmp_path / "donor")}), progress=False)
+    with torch.no_grad():
+        for p in [*donor.sac.critic.parameters(), *donor.policy.parameters()]:
+            p.add_(1.0)  # weights unlike any a fresh run draws (the trainer seeds torch)
+    donor.save()
+    cfg = load_train_config(SMOKE, {"out": str(tmp_path / "run"),
+                                    "init_critics_from": str(tmp_path / "donor" / "checkpoint.pt")})
+    run = Trainer(cfg, progress=False)
+    for name, v in donor.sac.critic.state_dict().items():
+        assert torch.equal(run.sac.critic.state_dict()[name], v)
+        assert torch.equal(run.sac.target.state_dict()[name], donor.sac.target.state_dict()[name])
+    # the policy is not taken from the donor
+    assert not any(torch.equal(v, donor.policy.state_dict()[k]) for k, v in run.policy.state_dict().items())
+    with pytest.raises(ConfigError, match="no SAC critics"):
+        Trainer(load_train_config(SMOKE, {"out": str(tmp_path / "run2"),
+                                          "init_critics_from": str(tmp_path / "donor" / "model.pt")}), progress=False)
+
+
 def test_a_fresh_run_refuses_to_overwrite_a_checkpoint(tmp_path):
     cfg = load_train_config(SMOKE, {"out": str(tmp_path / "run")})
     Trainer(cfg, progress=False).save()

@@ -113,6 +113,9 @@ class TrainConfig:
     stage: int = 1
     network: str = "small"
     init_from: Optional[str] = None  # stage 2: stage 1's checkpoint (weights only)
+    # SAC critics (and their targets) from another run's checkpoint, e.g. critics already fitted to
+    # the returns of the policy `init_from` names, so a new run need not warm them up from scratch
+    init_critics_from: Optional[str] = None
     out: str = "models/train/stage1"  # checkpoint.pt, log.csv, curve.png (commit them)
     seed: int = 1
     workers: Optional[int] = None  # Ray rollout actors; None = one per core; 0 = roll out in the driver process

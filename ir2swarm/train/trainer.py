@@ -198,6 +198,8 @@ class Trainer:
                 raise ConfigError(f"{ckpt} exists: pass --resume to continue it, or choose another `out`")
             if cfg.init_from:
                 self.init_weights(cfg.init_from)
+            if cfg.init_critics_from:
+                self.init_critics(cfg.init_critics_from)
             with open(self.out / "log.csv", "w", newline="") as f:
                 csv.writer(f).writerow(LOG_FIELDS)
 
@@ -218,6 +220,15 @@ class Trainer:
                 critic = self.sac.critic.state_dict()
                 self.sac.critic.load_state_dict(widen_inputs(data["sac"]["critic"], critic))
                 self.sac.target.load_state_dict(widen_inputs(data["sac"]["target"], critic))
+
+    def init_critics(self, path: str) -> None:
+        data = torch.load(path, map_location="cpu", weights_only=False)
+        critics = data.get("sac", {}) if isinstance(data, dict) else {}
+        if "critic" not in critics or "target" not in critics:
+            raise ConfigError(f"init_critics_from: {path} holds no SAC critics (a training checkpoint.pt does)")
+        critic = self.sac.critic.state_dict()
+        self.sac.critic.load_state_dict(widen_inputs(critics["critic"], critic))
+        self.sac.target.load_state_dict(widen_inputs(critics["target"], critic))
 
     def state(self) -> dict:
         return {"format": CHECKPOINT_FORMAT, "config": dataclasses.asdict(self.cfg), "code_version": code_version(),
