@@ -48,7 +48,7 @@ from ir2swarm.graph.combined import CombinedGraph, walk
 from ir2swarm.graph.los import segments_clear
 
 FEATURES = ("x", "y", "utility", "guidepost", "position", "map_surplus", "goal_lower", "goal_higher", "own_goal",
-            "claim_lower")
+            "claim_lower", "allocated")
 
 
 @dataclass(frozen=True)
@@ -69,6 +69,16 @@ class ObservationParams:
     """Cells around a teammate's shared goal marked goal_lower / goal_higher (nearest's claim_radius)."""
     claim_max_age: int = 40
     """Steps after which a teammate's shared goal is ignored (nearest's claim_max_age)."""
+    # the `allocated` input (ir2swarm.allocation.allocated_path): pursuit's allocation figures
+    alloc_cost_offset: float = 10.0
+    alloc_radius: float = 60.0
+    alloc_discount: float = 0.1
+    alloc_goal_bonus: float = 1.5
+    alloc_seed_radius: float = 40.0
+    alloc_claim_discount: float = 0.2
+    alloc_claim_max_age: int = 30
+    alloc_rival_discount: float = 0.3
+    alloc_rival_margin: float = 20.0
 
     def min_delta_cells(self, area: float) -> float:
         """dM_min in cells for a map of `area` cells: how far behind a teammate's map must be to be owed."""
@@ -89,7 +99,7 @@ class Observation:
 def build_observation(graph: Any, robot_xy, teammates: Mapping[int, Any], own_explored_cells: int,
                       visited: Iterable[int] | np.ndarray | Mapping[int, int], params: ObservationParams | None = None,
                       map_surplus: bool = True, robot_id: int | None = None, step: int | None = None,
-                      own_goal=None) -> Observation:
+                      own_goal=None, linked: Iterable[int] | None = None) -> Observation:
     """Observation of one robot from its graph (a HierarchicalGraph or a CombinedGraph).
 
     teammates: id -> object with `.position` ((x, y) or None when unknown) and `.explored_cells`
@@ -97,7 +107,8 @@ def build_observation(graph: Any, robot_xy, teammates: Mapping[int, Any], own_ex
     mapping node id -> visit count (`GraphPlanner.visits`). map_surplus=False is the ablation:
     that feature is all zeros. The goal features read `.intent["heading"]` and `.step` of each
     teammate record; they need robot_id and step (the decision's), and own_goal ((x, y) or None) is
-    this robot's heading at its previous decision.
+    this robot's heading at its previous decision. linked: the teammates in contact now (the
+    `allocated` input; None leaves it 0).
     """
     p = params or ObservationParams()
     g: CombinedGraph = graph.combined if hasattr(graph, "combined") else graph
@@ -124,6 +135,11 @@ def build_observation(graph: Any, robot_xy, teammates: Mapping[int, Any], own_ex
         feats[:, 9] = graded_nearness(g.xy, lower, 2.0 * p.claim_radius)
     if own_goal is not None:
         feats[node_at(g, own_goal), 8] = 1.0
+    if linked is not None and robot_id is not None and step is not None:
+        from ir2swarm.allocation import allocated_path
+
+        ids = np.fromiter(visited.keys(), np.int64) if isinstance(visited, Mapping) else np.asarray(list(visited), np.int64)
+        feats[:, 10] = allocated_path(g, current, teammates, linked, robot_id, own_goal, step, ids, p)
 
     adjacency = np.zeros((n, n), dtype=bool)
     rows = np.repeat(np.arange(n), np.diff(g.adjacency.indptr))

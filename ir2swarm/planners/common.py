@@ -99,7 +99,8 @@ class GraphPlanner(Planner):
         from ir2swarm.observation import build_observation
 
         return build_observation(self.graph, view.position, self.believed, view.belief.free_cells, self.visits,
-                                 params, map_surplus, robot_id=self.robot_id, step=view.step, own_goal=own_goal)
+                                 params, map_surplus, robot_id=self.robot_id, step=view.step, own_goal=own_goal,
+                                 linked=view.connected)
 
     @property
     def visited(self) -> set[int]:

@@ -54,6 +54,7 @@ from typing import Any
 import numpy as np
 from scipy.sparse.csgraph import dijkstra
 
+from ir2swarm.allocation import greedy_assign  # noqa: F401  (pursuit's allocation step; tests import it here)
 from ir2swarm.planners.base import Decision, RobotView, check_params
 from ir2swarm.planners.common import MOTION_DEFAULTS, GraphPlanner, split_route
 from ir2swarm.sim import TeammateRecord
@@ -216,32 +217,6 @@ def frontier_clusters(frontier: np.ndarray, block: int, min_cells: int) -> tuple
         reps[c] = xs[j], ys[j]
     keep = counts >= min_cells
     return reps[keep], counts[keep]
-
-
-def greedy_assign(scores: np.ndarray, cluster_xy: np.ndarray, radius: float, discount: float) -> np.ndarray:
-    """One cluster per robot (rows, in robot-id order): repeatedly fix the best (robot, cluster)
-    pair (the first maximum: lowest robot id, then lowest cluster index); that cluster is taken
-    and every cluster within `radius` of it is discounted for the robots still unassigned.
-    Returns the cluster index per row (-1 where no positive score is left)."""
-    s = np.array(scores, dtype=float)
-    r, c = s.shape
-    out = np.full(r, -1, dtype=np.int64)
-    if c == 0:
-        return out
-    pts = np.asarray(cluster_xy, float)
-    near = ((pts[:, None] - pts[None]) ** 2).sum(-1) <= radius**2
-    open_rows = np.ones(r, bool)
-    for _ in range(r):
-        masked = np.where(open_rows[:, None], s, -np.inf)
-        best = int(np.argmax(masked))
-        i, j = divmod(best, c)
-        if not masked[i, j] > 0:
-            break
-        out[i] = j
-        open_rows[i] = False
-        s[:, near[j]] *= discount
-        s[:, j] = 0.0  # taken
-    return out
 
 
 def nearest_chain(start: np.ndarray, points: np.ndarray, n: int) -> list[int]:
