@@ -79,6 +79,12 @@ class ObservationParams:
     alloc_claim_max_age: int = 30
     alloc_rival_discount: float = 0.3
     alloc_rival_margin: float = 20.0
+    alloc_alone: bool = False
+    """Whether a robot with no teammate in contact reads `allocated` too (its own best viewpoint,
+    claims of absent teammates discounted). Trained so (stage 2-alloc, session 22) the policy
+    matched pursuit with every map shared but finished the union of the maps later than without
+    the input under the paper's comms (79 against 74 steps, 30 hybrid maps): a lone robot's
+    allocation knows too little of its teammates, so it is left 0 then."""
 
     def min_delta_cells(self, area: float) -> float:
         """dM_min in cells for a map of `area` cells: how far behind a teammate's map must be to be owed."""
@@ -135,7 +141,8 @@ def build_observation(graph: Any, robot_xy, teammates: Mapping[int, Any], own_ex
         feats[:, 9] = graded_nearness(g.xy, lower, 2.0 * p.claim_radius)
     if own_goal is not None:
         feats[node_at(g, own_goal), 8] = 1.0
-    if linked is not None and robot_id is not None and step is not None:
+    linked = list(linked) if linked is not None else None
+    if linked is not None and robot_id is not None and step is not None and (p.alloc_alone or linked):
         from ir2swarm.allocation import allocated_path
 
         ids = np.fromiter(visited.keys(), np.int64) if isinstance(visited, Mapping) else np.asarray(list(visited), np.int64)

@@ -84,8 +84,17 @@ def test_build_observation_fills_the_column_only_when_told_who_is_linked():
     col = FEATURES.index("allocated")
     without = build_observation(g, (10, 10), {}, 1000, (), robot_id=0, step=3)
     assert not without.features[:, col].any()
-    obs = build_observation(g, (10, 10), {}, 1000, (), robot_id=0, step=3, linked=[])
+    # alone: left 0 unless alloc_alone
+    alone = build_observation(g, (10, 10), {}, 1000, (), robot_id=0, step=3, linked=[])
+    assert not alone.features[:, col].any()
+    obs = build_observation(g, (10, 10), {}, 1000, (), ObservationParams(alloc_alone=True), robot_id=0, step=3,
+                            linked=[])
     on = obs.node_xy[obs.features[:, col] > 0, 0]
     # the way east to the nodes that see the frontier, not the node the robot stands on
     assert len(on) and on.min() > 10 and (np.diff(np.sort(on)) == 20).all()
     assert obs.features[obs.neighbor_indices[1], col] == 1.0
+    # in contact with a teammate standing behind it: the robot still takes the way east
+    mate = {1: Mate((30, 10))}
+    g.update(grid, frontier, (10, 10), {1: (30, 10)})
+    linked = build_observation(g, (10, 10), mate, 1000, (), robot_id=0, step=3, linked=[1])
+    assert linked.features[linked.neighbor_indices[1], col] == 1.0
