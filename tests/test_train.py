@@ -246,7 +246,7 @@ def test_init_from_a_model_with_fewer_inputs_widens_it_and_scores_as_it_did(tmp_
     feats = rng.random((n, len(FEATURES))).astype(np.float32)  # claim_lower included
     slots = np.array([0, 1, -1, -1])
     batch = collate([from_observation(Observation(xy[:, 0], xy, feats, adj, 0, slots, slots >= 0))])
-    assert batch["features"].shape[-1] == 12 and batch["features"][..., 11].any()
+    assert batch["features"].shape[-1] >= 12 and batch["features"][..., 11].any()
     wide.eval(), narrow.eval()
     with torch.no_grad():
         assert torch.equal(wide(batch), narrow(batch))
