@@ -98,3 +98,29 @@ def test_build_observation_fills_the_column_only_when_told_who_is_linked():
     g.update(grid, frontier, (10, 10), {1: (30, 10)})
     linked = build_observation(g, (10, 10), mate, 1000, (), robot_id=0, step=3, linked=[1])
     assert linked.features[linked.neighbor_indices[1], col] == 1.0
+
+
+def test_the_ir2_planner_works_the_allocation_out_only_for_a_model_that_reads_it(monkeypatch):
+    import dataclasses
+
+    import torch
+
+    from ir2swarm.config import load_config
+    from ir2swarm.maps import GroundTruth
+    from ir2swarm.policy import PolicyNet, net_config, network
+    from ir2swarm.train.env import SwarmEnv
+
+    free = np.zeros((60, 80), bool)
+    free[5:55, 5:75] = True
+    gt = GroundTruth(free, (8, 8, 14, 14), name="box")
+    cfg = load_config(None, {"sim": {"max_steps": 10, "sensor_range": 20}})
+    col = FEATURES.index("allocated")
+    monkeypatch.setitem(network.PRESETS, "tiny-13", dataclasses.replace(net_config("tiny"), n_features=13))
+    marked = {}
+    for preset in ("tiny", "tiny-13"):
+        torch.manual_seed(0)
+        env = SwarmEnv(cfg, policy=PolicyNet(net_config(preset)))
+        preps = env.reset(gt, 2, seed=3)  # the two robots start linked, with frontier all around
+        marked[preset] = [bool(p.obs.features[:, col].any()) for p in preps if p is not None]
+    assert marked["tiny"] == [False, False]
+    assert marked["tiny-13"] == [True, True]

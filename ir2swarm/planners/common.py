@@ -92,15 +92,17 @@ class GraphPlanner(Planner):
             out[k] = dataclasses.replace(rec, position=None) if drop else rec
         return out
 
-    def observation(self, view: RobotView, params=None, map_surplus: bool = True, own_goal=None):
+    def observation(self, view: RobotView, params=None, map_surplus: bool = True, own_goal=None,
+                    allocated: bool = True):
         """The IR2 observation of this decision (call after `refresh`): the believed teammates (with
         the goals they shared) and the visit counts, so training, eval and the runtime all feed the
-        network the same inputs. own_goal: the goal this robot shared at its previous decision."""
+        network the same inputs. own_goal: the goal this robot shared at its previous decision.
+        allocated=False leaves the `allocated` input 0 (a model that does not read it)."""
         from ir2swarm.observation import build_observation
 
         return build_observation(self.graph, view.position, self.believed, view.belief.free_cells, self.visits,
                                  params, map_surplus, robot_id=self.robot_id, step=view.step, own_goal=own_goal,
-                                 linked=view.connected)
+                                 linked=view.connected if allocated else None)
 
     @property
     def visited(self) -> set[int]:

@@ -35,6 +35,7 @@ from ir2swarm.planners.base import Decision, RobotView, check_params
 from ir2swarm.planners.common import MOTION_DEFAULTS, GraphPlanner
 from ir2swarm.planners.pursuit import frontier_clusters, nearest_chain, reachable_nearest
 from ir2swarm.policy import GraphInput, collate, from_observation, load_model
+from ir2swarm.policy.batch import INPUT_FEATURES
 
 DEFAULTS = {
     **MOTION_DEFAULTS,
@@ -160,6 +161,13 @@ class IR2Planner(GraphPlanner):
         return self._policy
 
     @property
+    def reads_allocated(self) -> bool:
+        """Whether the model reads the `allocated` input (13-input models): the allocation is only
+        worked out for those (it costs a multi-source Dijkstra per decision)."""
+        cfg = getattr(self.policy, "cfg", None)  # a stand-in policy without one: assume it reads everything
+        return cfg is None or cfg.n_features > INPUT_FEATURES.index("allocated")
+
+    @property
     def map_surplus(self) -> bool:
         if self.knobs["map_surplus"] == "model":
             self.policy  # loads the model file, and with it the meta that says how it was trained
@@ -186,7 +194,8 @@ class IR2Planner(GraphPlanner):
         if len(g) == 0:
             return None
         goal = self.goal if own_goal is False else own_goal
-        obs = keeper.observation(view, self.obs_params, map_surplus=self.map_surplus, own_goal=goal)
+        obs = keeper.observation(view, self.obs_params, map_surplus=self.map_surplus, own_goal=goal,
+                                 allocated=self.reads_allocated)
         return Prepared(g, obs, from_observation(obs), view.belief.version, self.back_slot(g, obs, view),
                         self.handover_slot(g, obs, view), self.spread_penalty(obs, view))
 
