@@ -164,7 +164,13 @@ class IR2Planner(GraphPlanner):
     def reads_allocated(self) -> bool:
         """Whether the model reads the `allocated` input (13-input models): the allocation is only
         worked out for those (it costs a multi-source Dijkstra per decision)."""
-        cfg = getattr(self.policy, "cfg", None)  # a stand-in policy without one: assume it reads everything
+        from ir2swarm.policy import ModelError
+
+        try:
+            policy = self.policy
+        except ModelError:
+            return True  # rules only, no model file (tests of the rules): `choose` would raise it
+        cfg = getattr(policy, "cfg", None)  # a stand-in policy without one: assume it reads everything
         return cfg is None or cfg.n_features > INPUT_FEATURES.index("allocated")
 
     @property
