@@ -15,6 +15,7 @@ from typing import Any, Mapping
 import numpy as np
 from scipy.sparse.csgraph import dijkstra
 
+
 def greedy_assign(scores: np.ndarray, cluster_xy: np.ndarray, radius: float, discount: float) -> np.ndarray:
     """One cluster per robot (rows, in robot-id order): repeatedly fix the best (robot, cluster)
     pair (the first maximum: lowest robot id, then lowest cluster index); that cluster is taken
@@ -39,7 +40,6 @@ def greedy_assign(scores: np.ndarray, cluster_xy: np.ndarray, radius: float, dis
         s[:, near[j]] *= discount
         s[:, j] = 0.0  # taken
     return out
-
 
 
 def allocated_path(g, current: int, teammates: Mapping[int, Any], linked, robot_id: int, own_goal, step: int,

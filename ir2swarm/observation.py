@@ -44,6 +44,7 @@ from typing import Any, Iterable, Mapping
 
 import numpy as np
 
+from ir2swarm.allocation import allocated_path
 from ir2swarm.graph.combined import CombinedGraph, walk
 from ir2swarm.graph.los import segments_clear
 
@@ -143,8 +144,6 @@ def build_observation(graph: Any, robot_xy, teammates: Mapping[int, Any], own_ex
         feats[node_at(g, own_goal), 8] = 1.0
     linked = list(linked) if linked is not None else None
     if linked is not None and robot_id is not None and step is not None and (p.alloc_alone or linked):
-        from ir2swarm.allocation import allocated_path
-
         ids = np.fromiter(visited.keys(), np.int64) if isinstance(visited, Mapping) else np.asarray(list(visited), np.int64)
         feats[:, 10] = allocated_path(g, current, teammates, linked, robot_id, own_goal, step, ids, p)
 

@@ -217,18 +217,20 @@ class Trainer:
         else:
             self.policy.load_state_dict(widen_inputs(data["policy"], self.policy.state_dict()))
             if "sac" in data and "critic" in data["sac"]:
-                critic = self.sac.critic.state_dict()
-                self.sac.critic.load_state_dict(widen_inputs(data["sac"]["critic"], critic))
-                self.sac.target.load_state_dict(widen_inputs(data["sac"]["target"], critic))
+                self.load_critics(data["sac"])
 
     def init_critics(self, path: str) -> None:
         data = torch.load(path, map_location="cpu", weights_only=False)
         critics = data.get("sac", {}) if isinstance(data, dict) else {}
         if "critic" not in critics or "target" not in critics:
             raise ConfigError(f"init_critics_from: {path} holds no SAC critics (a training checkpoint.pt does)")
+        self.load_critics(critics)
+
+    def load_critics(self, sac_state: dict) -> None:
+        """The twin critics and their targets from a checkpoint's `sac` entry (widened as the policy)."""
         critic = self.sac.critic.state_dict()
-        self.sac.critic.load_state_dict(widen_inputs(critics["critic"], critic))
-        self.sac.target.load_state_dict(widen_inputs(critics["target"], critic))
+        self.sac.critic.load_state_dict(widen_inputs(sac_state["critic"], critic))
+        self.sac.target.load_state_dict(widen_inputs(sac_state["target"], critic))
 
     def state(self) -> dict:
         return {"format": CHECKPOINT_FORMAT, "config": dataclasses.asdict(self.cfg), "code_version": code_version(),
