@@ -260,7 +260,8 @@ class Rollouts:
         rng = np.random.default_rng([int(spec["seed"]), 0xB4A])
         eligible = [k for k, (_, _, ok) in enumerate(decisions) if ok]
         drawn = rng.choice(eligible, size=min(b.branch_states, len(eligible)), replace=False).tolist() if eligible else []
-        rest = [k for k in range(len(decisions)) if k not in set(drawn)]
+        taken = set(drawn)
+        rest = [k for k in range(len(decisions)) if k not in taken]
         anchors = rng.choice(rest, size=min(b.branch_anchor, len(rest)), replace=False).tolist() if rest else []
         return eligible, drawn, anchors
 
