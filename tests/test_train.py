@@ -756,3 +756,55 @@ def test_sac_without_a_teacher_trains_validates_and_resumes_its_anchor(tmp_path)
         assert torch.equal(v, resumed.sac.anchor.state_dict()[k])
     with pytest.raises(ConfigError, match="needs bc.teacher"):
         load_train_config(SMOKE, {"bc": {"teacher": ""}})
+
+
+@pytest.mark.parametrize("warmup", [0, 1])
+def test_sac_micro_batches_give_the_whole_batch_s_gradient(tmp_path, warmup):
+    """`micro_batch`: the batch runs in size-sorted pieces, each padded to its own largest graph;
+    the losses are sums over the batch / its size, so the gradients (critics on TD or Monte-Carlo
+    targets; policy with its KL and BC terms) and the reported losses are the whole batch's up to
+    float rounding. Gradients, not the weights after the step: Adam's step hides a loss scaled
+    wrongly, and turns the rounding noise of a zero gradient (attention's key bias) into +-lr."""
+    import copy
+
+    from ir2swarm.train.sac import SACLearner, size_sorted_pieces
+
+    cfg, tr = sac_rollout(tmp_path, f"{{critic_warmup: {warmup}, warmup_target: mc, kl_weight: 1.0, bc_weight: 0.5, micro_batch: 0}}")
+    sizes = [t["obs"].n_nodes for t in tr]
+    assert len(set(sizes)) > 1  # the graphs grow over the episode: pieces pad differently
+    pieces = size_sorted_pieces(sizes, 5)
+    assert sorted(np.concatenate(pieces).tolist()) == list(range(len(tr)))
+    assert all(len(p) <= 5 for p in pieces) and max(sizes[i] for i in pieces[0]) <= min(sizes[i] for i in pieces[-1])
+    torch.manual_seed(2)
+    whole = SACLearner(PolicyNet(net_config("tiny")), cfg.sac, 30)
+    whole.anchor = PolicyNet(net_config("tiny")).requires_grad_(False)  # another policy: the KL term pulls
+    parts = copy.deepcopy(whole)
+    parts.cfg = dataclasses.replace(cfg.sac, micro_batch=5)
+    a, b = whole.update(tr), parts.update(tr)
+    assert a.keys() == b.keys() and all(np.isclose(a[k], b[k], rtol=1e-4, atol=1e-6) for k in a)
+    assert ("pi_loss" in a and a["kl_anchor"] > 0) == (warmup == 0)
+    for net in ("critic", "policy") if warmup == 0 else ("critic",):
+        grads = [(name, p.grad, q.grad) for (name, p), q in zip(getattr(whole, net).named_parameters(), getattr(parts, net).parameters())]
+        assert any(g.abs().max() > 1e-4 for _, g, _ in grads)
+        for name, g, h in grads:
+            assert torch.allclose(g, h, rtol=1e-3, atol=1e-7), (net, name)
+    assert torch.allclose(whole.log_alpha, parts.log_alpha)
+
+
+def test_bc_micro_batches_give_the_whole_batch_s_gradient(tmp_path):
+    import copy
+
+    from ir2swarm.train.config import BCConfig
+    from ir2swarm.train.sac import BCLearner
+
+    _, tr = sac_rollout(tmp_path, "{}")
+    items = [(t["obs"], t["label"]) for t in tr if t["label"] >= 0]
+    assert len({inp.n_nodes for inp, _ in items}) > 1
+    torch.manual_seed(3)
+    whole = BCLearner(PolicyNet(net_config("tiny")), BCConfig(micro_batch=0))
+    parts = copy.deepcopy(whole)
+    parts.cfg = BCConfig(micro_batch=4)
+    a, b = whole.update(items), parts.update(items)
+    assert np.isclose(a["bc_loss"], b["bc_loss"], rtol=1e-5) and a["bc_acc"] == b["bc_acc"]
+    for (name, p), q in zip(whole.policy.named_parameters(), parts.policy.parameters()):
+        assert torch.allclose(p.grad, q.grad, rtol=1e-3, atol=1e-7), name

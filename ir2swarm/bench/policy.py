@@ -14,8 +14,9 @@ graph padded to 400 nodes). One core: the process is pinned to one CPU, torch an
 thread. Weights: models/ir2.pt where it holds that preset, else a seeded random network (timing
 does not depend on the weights; the output says which).
 
-Training. SAC updates/s at batch 128 (`SACLearner.update`) on transitions of a short SwarmEnv
-rollout on the same map; with `ray=True`, rollout decisions/s of 1 and 2 `Rollouts` Ray actors
+Training. SAC updates/s at batch 128 (`SACLearner.update`, size-sorted micro-batches) on
+transitions of a short SwarmEnv rollout on the same map, next to the same updates on the whole
+batch padded to its largest graph; with `ray=True`, rollout decisions/s of 1 and 2 `Rollouts` Ray actors
 (`num_cpus=1`, as `ir2swarm.train.trainer.RolloutPool` runs them) against the same rollouts run
 in this process.
 """
@@ -305,26 +306,35 @@ def _sac(seed: int, presets, n_updates: int, robots: int, steps: int, echo) -> d
 
     out = {}
     items = _transitions(seed, robots, steps)  # the graphs do not depend on the network
-    rng = np.random.default_rng(seed)
     nodes = statistics.mean(t["obs"].n_nodes for t in items)
     for p in presets:
-        torch.manual_seed(seed)
-        learner = SACLearner(PolicyNet(net_config(p)), SACConfig(batch=SAC_BATCH), n_slots=len(items[0]["obs"].slots))
-        learner.update([items[i] for i in rng.integers(0, len(items), SAC_BATCH)])  # warm-up (allocator, first calls)
-        times, cpu = [], []
-        for _ in range(n_updates):
-            batch = [items[i] for i in rng.integers(0, len(items), SAC_BATCH)]
-            t0, c0 = time.perf_counter(), time.thread_time()
-            learner.update(batch)
-            times.append(time.perf_counter() - t0)
-            cpu.append(time.thread_time() - c0)
-        med, med_cpu = statistics.median(times), statistics.median(cpu)
+        timed = {}
+        # the learner as configured (size-sorted micro-batches), then the whole batch padded to its
+        # largest graph as the reference, on the same batches
+        for name, micro in (("micro", SACConfig.micro_batch), ("whole", 0)):
+            torch.manual_seed(seed)
+            learner = SACLearner(PolicyNet(net_config(p)), SACConfig(batch=SAC_BATCH, micro_batch=micro),
+                                 n_slots=len(items[0]["obs"].slots))
+            batch_rng = np.random.default_rng(seed)
+            learner.update([items[i] for i in batch_rng.integers(0, len(items), SAC_BATCH)])  # warm-up (allocator, first calls)
+            times, cpu = [], []
+            for _ in range(n_updates):
+                batch = [items[i] for i in batch_rng.integers(0, len(items), SAC_BATCH)]
+                t0, c0 = time.perf_counter(), time.thread_time()
+                learner.update(batch)
+                times.append(time.perf_counter() - t0)
+                cpu.append(time.thread_time() - c0)
+            timed[name] = (statistics.median(times), statistics.median(cpu))
+        (med, med_cpu), (ref, ref_cpu) = timed["micro"], timed["whole"]
         out[f"{p}_sac_updates_per_s"] = {"value": 1.0 / med, "update_ms": med * 1e3, "update_cpu_ms": med_cpu * 1e3,
-                                         "unit": "updates/s",
+                                         "unit": "updates/s", "micro_batch": SACConfig.micro_batch,
+                                         "reference_update_cpu_ms": ref_cpu * 1e3, "speedup_cpu": ref_cpu / med_cpu,
                                          "batch": SAC_BATCH, "updates_timed": n_updates, "transitions": len(items),
                                          "mean_nodes": round(nodes, 1)}
         echo(f"{p} SAC update, batch {SAC_BATCH} (mean {nodes:.0f} nodes): {1.0 / med:6.2f} updates/s "
-             f"({med * 1e3:.0f} ms each, CPU {med_cpu * 1e3:.0f} ms; {n_updates} timed, one thread)")
+             f"({med * 1e3:.0f} ms each, CPU {med_cpu * 1e3:.0f} ms; {n_updates} timed, one thread); "
+             f"micro-batches of {SACConfig.micro_batch} vs the whole batch padded to its largest graph: "
+             f"CPU {ref_cpu * 1e3:.0f} ms, x{ref_cpu / med_cpu:.2f}")
     return out
 
 

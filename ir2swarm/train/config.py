@@ -35,6 +35,7 @@ class BCConfig:
     beta_end: float = 0.0  # ... falling linearly to this at the end of the phase
     lr: float = 3e-4
     batch: int = 64
+    micro_batch: int = 16  # as SACConfig.micro_batch
     updates_per_episode: int = 40
     dataset: int = 60000  # most recent (observation, teacher slot) pairs kept
     # Best-of-N episodes instead of DAgger (see ir2swarm.train.rollout, mode "select"): the
@@ -93,6 +94,9 @@ class SACConfig:
     # its first SAC step came (the warm start): lets the critics improve on the warm start without
     # pulling it toward the teacher as `bc_weight` does
     kl_weight: float = 0.0
+    # an update runs the batch in pieces of this many transitions of similar node counts (0 = one
+    # piece): the same gradient, but each piece padded to its own largest graph, not the batch's
+    micro_batch: int = 16
 
 
 @dataclass

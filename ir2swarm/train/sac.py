@@ -56,18 +56,24 @@ class BCLearner:
         self.opt = torch.optim.Adam(self.params, lr=cfg.lr)
 
     def update(self, batch_items: list) -> dict:
-        inputs, labels = zip(*batch_items)
-        logits = self.policy(collate(list(inputs)))
-        target = torch.as_tensor(labels, dtype=torch.long)
-        loss = F.cross_entropy(logits, target)
+        """One step of cross-entropy toward the labels, the batch run in size-sorted pieces as in
+        `SACLearner.update` (the same gradient)."""
+        n = len(batch_items)
         self.policy.zero_grad(set_to_none=True)
-        loss.backward()
+        loss_sum, correct = 0.0, 0
+        for idx in size_sorted_pieces([inp.n_nodes for inp, _ in batch_items], self.cfg.micro_batch):
+            inputs, labels = zip(*(batch_items[i] for i in idx))
+            logits = self.policy(collate(list(inputs)))
+            target = torch.as_tensor(labels, dtype=torch.long)
+            loss = F.cross_entropy(logits, target, reduction="sum") / n
+            loss.backward()
+            loss_sum += loss.item()
+            correct += int((logits.argmax(-1) == target).sum())
         if self.first_input is not None:  # Adam moves a weight whose gradient is 0 by exactly 0
             self.policy.trunk.embed.weight.grad[:, : self.first_input] = 0.0
         torch.nn.utils.clip_grad_norm_(self.params, 5.0)
         self.opt.step()
-        acc = (logits.argmax(-1) == target).float().mean()
-        return {"bc_loss": loss.item(), "bc_acc": acc.item()}
+        return {"bc_loss": loss_sum, "bc_acc": correct / n}
 
     def state_dict(self) -> dict:
         return {"opt": self.opt.state_dict()}
@@ -90,62 +96,82 @@ class SACLearner:
         self.updates = 0
 
     def update(self, items: list) -> dict:
+        """One gradient step of the critics, then (past `critic_warmup`) of the policy and alpha, on
+        the whole batch. The batch is run in `micro_batch`-sized pieces of similar node counts (the
+        losses are sums over the batch / its size, so the gradient is the whole batch's): each piece
+        is padded only to its own largest graph instead of the batch's."""
         cfg = self.cfg
-        s = collate([t["obs"] for t in items])
-        s2 = collate([t["next"] for t in items])
-        a = torch.as_tensor([t["action"] for t in items], dtype=torch.long)
-        r = torch.as_tensor([t["reward"] for t in items], dtype=torch.float32)
-        done = torch.as_tensor([t["done"] for t in items], dtype=torch.float32)
+        n = len(items)
+        pieces = size_sorted_pieces([t["obs"].n_nodes for t in items], cfg.micro_batch)
         alpha = self.log_alpha.exp().detach()
-
         warming = self.updates < cfg.critic_warmup
-        with torch.no_grad():
-            if warming and cfg.warmup_target == "mc":
-                y = torch.as_tensor([t["return"] for t in items], dtype=torch.float32)
-            else:
-                p2, logp2 = masked_distribution(self.policy(s2))
-                tq1, tq2 = self.target(s2)
-                tq = torch.minimum(tq1, tq2).masked_fill(~s2["slot_mask"], 0.0)
-                v2 = (p2 * (tq - alpha * logp2)).sum(-1)
-                y = r + cfg.gamma * (1.0 - done) * v2
-        q1, q2 = self.critic(s)
-        q1a, q2a = q1.gather(1, a[:, None])[:, 0], q2.gather(1, a[:, None])[:, 0]
-        q_loss = F.mse_loss(q1a, y) + F.mse_loss(q2a, y)
+
         self.q_opt.zero_grad()
-        q_loss.backward()
+        batches, q_loss, q_sum = [], 0.0, 0.0
+        for idx in pieces:
+            part = [items[i] for i in idx]
+            s = collate([t["obs"] for t in part])
+            a = torch.as_tensor([t["action"] for t in part], dtype=torch.long)
+            with torch.no_grad():
+                if warming and cfg.warmup_target == "mc":
+                    y = torch.as_tensor([t["return"] for t in part], dtype=torch.float32)
+                else:
+                    s2 = collate([t["next"] for t in part])
+                    r = torch.as_tensor([t["reward"] for t in part], dtype=torch.float32)
+                    done = torch.as_tensor([t["done"] for t in part], dtype=torch.float32)
+                    p2, logp2 = masked_distribution(self.policy(s2))
+                    tq1, tq2 = self.target(s2)
+                    tq = torch.minimum(tq1, tq2).masked_fill(~s2["slot_mask"], 0.0)
+                    v2 = (p2 * (tq - alpha * logp2)).sum(-1)
+                    y = r + cfg.gamma * (1.0 - done) * v2
+            q1, q2 = self.critic(s)
+            q1a, q2a = q1.gather(1, a[:, None])[:, 0], q2.gather(1, a[:, None])[:, 0]
+            loss = (F.mse_loss(q1a, y, reduction="sum") + F.mse_loss(q2a, y, reduction="sum")) / n
+            loss.backward()
+            q_loss += loss.item()
+            q_sum += q1a.sum().item()
+            batches.append((part, s))
         torch.nn.utils.clip_grad_norm_(self.critic.parameters(), cfg.critic_clip)
         self.q_opt.step()
 
-        out = {"q_loss": q_loss.item(), "q_mean": q1a.mean().item(), "alpha": alpha.item()}
+        out = {"q_loss": q_loss, "q_mean": q_sum / n, "alpha": alpha.item()}
         if not warming:
             if cfg.kl_weight > 0 and self.anchor is None:
                 self.anchor = copy.deepcopy(self.policy).requires_grad_(False)
-            logits = self.policy(s)
-            p, logp = masked_distribution(logits)
-            with torch.no_grad():
-                q1, q2 = self.critic(s)
-                q = torch.minimum(q1, q2).masked_fill(~s["slot_mask"], 0.0)
-            pi_loss = (p * (alpha * logp - q)).sum(-1).mean()
-            labels = torch.as_tensor([t["label"] for t in items], dtype=torch.long)
-            if cfg.bc_weight > 0 and (labels >= 0).any():
-                keep = labels >= 0
-                pi_loss = pi_loss + cfg.bc_weight * F.cross_entropy(logits[keep], labels[keep])
-            if cfg.kl_weight > 0:  # the anchor exists: taken above
-                with torch.no_grad():
-                    _, logp0 = masked_distribution(self.anchor(s))
-                kl = (p * (logp - logp0)).sum(-1).mean()  # masked slots: p = 0 there
-                pi_loss = pi_loss + cfg.kl_weight * kl
-                out["kl_anchor"] = kl.item()
+            n_labelled = sum(t["label"] >= 0 for t in items) if cfg.bc_weight > 0 else 0
             self.pi_opt.zero_grad()
-            pi_loss.backward()
+            pi_loss_sum, kl_sum, entropies = 0.0, 0.0, []
+            for part, s in batches:
+                logits = self.policy(s)
+                p, logp = masked_distribution(logits)
+                with torch.no_grad():
+                    q1, q2 = self.critic(s)  # the critics as just updated
+                    q = torch.minimum(q1, q2).masked_fill(~s["slot_mask"], 0.0)
+                loss = (p * (alpha * logp - q)).sum(-1).sum() / n
+                if n_labelled:
+                    labels = torch.as_tensor([t["label"] for t in part], dtype=torch.long)
+                    keep = labels >= 0
+                    if keep.any():
+                        loss = loss + cfg.bc_weight * F.cross_entropy(logits[keep], labels[keep], reduction="sum") / n_labelled
+                if cfg.kl_weight > 0:  # the anchor exists: taken above
+                    with torch.no_grad():
+                        _, logp0 = masked_distribution(self.anchor(s))
+                    kl = (p * (logp - logp0)).sum(-1).sum() / n  # masked slots: p = 0 there
+                    loss = loss + cfg.kl_weight * kl
+                    kl_sum += kl.item()
+                loss.backward()
+                pi_loss_sum += loss.item()
+                entropies.append(-(p * logp).sum(-1).detach())
             torch.nn.utils.clip_grad_norm_(self.policy.parameters(), cfg.policy_clip)
             self.pi_opt.step()
-            entropy = -(p * logp).sum(-1).detach()
+            entropy = torch.cat(entropies)
             a_loss = -(self.log_alpha * (self.target_entropy - entropy)).mean()
             self.a_opt.zero_grad()
             a_loss.backward()
             self.a_opt.step()
-            out.update({"pi_loss": pi_loss.item(), "entropy": entropy.mean().item()})
+            out.update({"pi_loss": pi_loss_sum, "entropy": entropy.mean().item()})
+            if cfg.kl_weight > 0:
+                out["kl_anchor"] = kl_sum
         self.updates += 1
         if self.updates % cfg.target_copy_every == 0:
             self.target.load_state_dict(self.critic.state_dict())
@@ -170,6 +196,15 @@ class SACLearner:
         if state.get("anchor") is not None:  # the warm start, not the policy at resume time
             self.anchor = copy.deepcopy(self.policy).requires_grad_(False)
             self.anchor.load_state_dict(state["anchor"])
+
+
+def size_sorted_pieces(sizes: list[int], piece: int) -> list[np.ndarray]:
+    """Indices 0..len(sizes)-1 in pieces of at most `piece` (0: one piece), smallest sizes first,
+    so each piece pads to a node count near its members' (ties keep their order)."""
+    order = np.argsort(np.asarray(sizes), kind="stable")
+    if piece <= 0 or piece >= len(order):
+        return [order]
+    return [order[i:i + piece] for i in range(0, len(order), piece)]
 
 
 def add_returns(transitions: list[dict], gamma: float) -> None:
