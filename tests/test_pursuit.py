@@ -228,3 +228,18 @@ def test_with_a_complete_map_it_waits_for_a_teammate_where_it_will_come():
     view = RobotView(0, 2, 14, sim.robots[0].position.copy(), r.belief, {1: k}, [], distance=400.0)
     d = p.decide(view)
     assert p.mode == AMBUSH and d.target is None
+
+
+def test_cohesion_scores_down_viewpoints_far_from_every_teammate_and_is_off_by_default():
+    """`cohesion_radius`: a viewpoint farther than the radius from every teammate (a linked one where
+    it is, an absent one where it is predicted, only while its news is fresh) scores
+    exp(-(d - radius) / length); off (the MTARE baseline), every weight is 1."""
+    view = corridor_view(record((120, 10), 28, 500))  # absent, heard 2 steps ago, no route: predicted where heard
+    vxy = np.array([[110, 10], [60, 10], [20, 10]])
+    off = PursuitPlanner(0, 2, (21, 160), {}, graph=dict(GRAPH))
+    assert np.array_equal(off.viewpoint_weights(view, vxy), np.ones(3))
+    on = PursuitPlanner(0, 2, (21, 160), {"cohesion_radius": 30.0, "cohesion_length": 20.0}, graph=dict(GRAPH))
+    w = on.viewpoint_weights(view, vxy)
+    assert w[0] == 1.0 and np.allclose(w[1:], np.exp(-np.array([30.0, 70.0]) / 20.0))
+    stale = corridor_view(record((120, 10), 28 - DEFAULTS["claim_max_age"] - 1, 500))
+    assert np.array_equal(on.viewpoint_weights(stale, vxy), np.ones(3))  # nobody known where: no pull

@@ -52,10 +52,10 @@ class OraclePursuitPlanner(PursuitPlanner):
     DEFAULTS = DEFAULTS
 
     def viewpoint_weights(self, view: RobotView, vxy: np.ndarray) -> np.ndarray:
-        w = np.ones(len(vxy))
+        w = super().viewpoint_weights(view, vxy)
         if view.team_frontier is None or len(vxy) == 0:
             return w
         dist = team_frontier_distance(view.team_frontier)
         xy = np.asarray(vxy, int)
-        w[dist[xy[:, 1], xy[:, 0]] > self.knobs["oracle_radius"]] = self.knobs["oracle_discount"]
+        w[dist[xy[:, 1], xy[:, 0]] > self.knobs["oracle_radius"]] *= self.knobs["oracle_discount"]
         return w

@@ -99,6 +99,12 @@ DEFAULTS = {
     "ambush_pace": 0.7,  # with nothing to explore, expect a teammate to move this share of its speed ...
     "ambush_slack": 3.0,  # ... and wait for it where we can be this many steps after it at the latest
     "ambush_wait": 8.0,  # ... staying this many steps past its expected arrival  # steps before a teammate given up is pursued again without fresher news
+    # -- cohesion (not in MTARE; off = 0): viewpoints far from every teammate score less, so a team
+    # stays loosely together and meets sooner. A teacher option for the learnt policy; the baseline
+    # runs without it. Hybrid, 100 maps of eval seed 0 (D): off 1173, radius 120 / length 120:
+    # 1140 (map by map -33 +- 25); 60 / 60 and 40 / 30 (50 maps of seed 1): no better, 19 % worse.
+    "cohesion_radius": 0.0,
+    "cohesion_length": 120.0,
 }
 
 EXPLORE, PURSUE, SEARCH, AMBUSH, IDLE = "explore", "pursue", "search", "ambush", "idle"
@@ -351,8 +357,21 @@ class PursuitPlanner(GraphPlanner):
         return out
 
     def viewpoint_weights(self, view: RobotView, vxy: np.ndarray) -> np.ndarray:
-        """Extra per-viewpoint score factors (1 here; the privileged oracle discounts some)."""
-        return np.ones(len(vxy))
+        """Extra per-viewpoint score factors: 1, or with `cohesion_radius` > 0 exp(-(d - radius) /
+        cohesion_length) for a viewpoint d > radius (straight line) from every teammate, linked
+        ones where they are, absent ones heard within claim_max_age where they are predicted (the
+        privileged oracle discounts more)."""
+        w = np.ones(len(vxy))
+        radius = float(self.knobs["cohesion_radius"])
+        if radius <= 0 or len(vxy) == 0:
+            return w
+        anchors = [np.asarray(view.teammates[k].position[:2], float) for k in view.connected if k in view.teammates]
+        anchors += [predict_position(rec, view.step, self.speed(view))[:2] for k, rec in sorted(view.teammates.items())
+                    if k not in view.connected and view.step - rec.step <= self.knobs["claim_max_age"]]
+        if not anchors:
+            return w
+        d = np.sqrt(((np.asarray(vxy, float)[:, None, :] - np.asarray(anchors)[None]) ** 2).sum(-1)).min(1)
+        return np.exp(-np.maximum(0.0, d - radius) / float(self.knobs["cohesion_length"]))
 
     def scores(self, cost: np.ndarray, counts: np.ndarray, claimed: np.ndarray, rivals: np.ndarray) -> np.ndarray:
         """Cluster scores per team row: frontier cells per path cost, discounted where an absent
