@@ -29,7 +29,16 @@ everywhere:
                 right behind that teammate (the heading is a node or two ahead, the disc covers the
                 neighbourhood); this still tells the slots apart. Last, so models that read the
                 first 11 inputs see what they were trained on.
-Without them robots in contact see the same graph and herd (corridor success 30 %, connected
+Two team inputs (sessions 22, 23), computed only for a model that reads them (the planner passes
+`linked`, the teammates in contact now; without it both are 0):
+  allocated     1 on the graph path to the viewpoint pursuit's greedy allocation gives this robot
+                (`ir2swarm.allocation.allocated_path`)
+  near_team     exp(-max(0, d - near_radius) / near_length), d the distance to the nearest
+                teammate this robot knows where it is: a linked one, or one heard at most
+                near_max_age steps ago (where it was heard); 1 with none. The factor pursuit's
+                cohesion term (`cohesion_radius`) gives viewpoints, so a student of that teacher
+                reads what it weighs.
+Without the coordination features robots in contact see the same graph and herd (corridor success 30 %, connected
 0.68, models/README.md).
 Sources of the defaults: authors = marmotlab/IR2-Multi-Robot-RL-Exploration parameter.py.
 
@@ -49,7 +58,7 @@ from ir2swarm.graph.combined import CombinedGraph, walk
 from ir2swarm.graph.los import segments_clear
 
 FEATURES = ("x", "y", "utility", "guidepost", "position", "map_surplus", "goal_lower", "goal_higher", "own_goal",
-            "claim_lower", "allocated")
+            "claim_lower", "allocated", "near_team")
 
 
 @dataclass(frozen=True)
@@ -86,6 +95,10 @@ class ObservationParams:
     matched pursuit with every map shared but finished the union of the maps later than without
     the input under the paper's comms (79 against 74 steps, 30 hybrid maps): a lone robot's
     allocation knows too little of its teammates, so it is left 0 then."""
+    # the `near_team` input: pursuit's cohesion figures (cohesion_radius / _length, claim_max_age)
+    near_radius: float = 120.0
+    near_length: float = 120.0
+    near_max_age: int = 30
 
     def min_delta_cells(self, area: float) -> float:
         """dM_min in cells for a map of `area` cells: how far behind a teammate's map must be to be owed."""
@@ -146,6 +159,9 @@ def build_observation(graph: Any, robot_xy, teammates: Mapping[int, Any], own_ex
     if linked is not None and robot_id is not None and step is not None and (p.alloc_alone or linked):
         ids = np.fromiter(visited.keys(), np.int64) if isinstance(visited, Mapping) else np.asarray(list(visited), np.int64)
         feats[:, 10] = allocated_path(g, current, teammates, linked, robot_id, own_goal, step, ids, p)
+    if linked is not None and step is not None:
+        feats[:, 11] = near_team(g.xy, [t.position for k, t in known.items()
+                                        if k in linked or step - int(getattr(t, "step", step)) <= p.near_max_age], p)
 
     adjacency = np.zeros((n, n), dtype=bool)
     rows = np.repeat(np.arange(n), np.diff(g.adjacency.indptr))
@@ -155,6 +171,15 @@ def build_observation(graph: Any, robot_xy, teammates: Mapping[int, Any], own_ex
     neighbor_indices = np.full(g.k, -1, dtype=np.int64)
     neighbor_indices[: len(actions)] = actions
     return Observation(g.ids, g.xy, feats, adjacency, current, neighbor_indices, neighbor_indices >= 0)
+
+
+def near_team(xy: np.ndarray, anchors: list, p: ObservationParams) -> np.ndarray:
+    """float32 [N]: exp(-max(0, d - near_radius) / near_length), d a node's distance to the nearest
+    anchor (teammate position); 1 everywhere with no anchor (nobody to stay near)."""
+    if not anchors:
+        return np.ones(len(xy), dtype=np.float32)
+    d = np.sqrt(nearest_sq_distance(xy, np.asarray([a[:2] for a in anchors], dtype=float)))
+    return np.exp(-np.maximum(0.0, d - p.near_radius) / p.near_length).astype(np.float32)
 
 
 def guidepost(ids: np.ndarray, visited, cap: float) -> np.ndarray:

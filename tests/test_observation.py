@@ -282,3 +282,24 @@ def test_ir2_heading_is_the_best_utility_per_distance_node_the_move_brings_close
     assert heading(c, obs, cur) is None  # nor does staying
     visited = build_observation(g, (70, 10), {}, 1000, c.ids[seeing], OBS)  # every seeing node visited
     assert heading(c, visited, ahead) is None
+
+
+def test_near_team_falls_off_past_the_radius_from_the_nearest_known_teammate():
+    """`near_team` = exp(-max(0, d - near_radius) / near_length), d to the nearest teammate known
+    where it is: linked, or heard at most near_max_age steps ago; 1 with none; 0 unless the
+    caller passes `linked` (a model that does not read the team inputs)."""
+    near = FEATURES.index("near_team")
+    p = ObservationParams(coord_scale=1 / 200, near_radius=40.0, near_length=20.0, near_max_age=30)
+    g, grid, frontier = corridor()
+    mates = {1: Heard((10, 10), 500, 90, {}),  # linked: counts however old its record
+             2: Heard((190, 10), 500, 80, {}),  # heard 20 steps ago: counts
+             3: Heard((110, 10), 500, 50, {})}  # heard 50 steps ago, not linked: too old
+    g.update(grid, frontier, (10, 10), {k: t.position for k, t in mates.items()})
+    obs = build_observation(g, (10, 10), mates, 1000, (), p, robot_id=0, step=100, linked=[1])
+    x = obs.node_xy[:, 0].astype(float)
+    d = np.minimum(np.abs(x - 10), np.abs(x - 190))
+    assert np.allclose(obs.features[:, near], np.exp(-np.maximum(0, d - 40) / 20), atol=1e-6)
+    assert obs.features[:, near].min() < 0.2  # mid-corridor nodes: 80 cells from both (robot 3 is not counted)
+    alone = build_observation(g, (10, 10), {3: mates[3]}, 1000, (), p, robot_id=0, step=100, linked=[])
+    assert (alone.features[:, near] == 1).all()
+    assert not build_observation(g, (10, 10), mates, 1000, (), p, robot_id=0, step=100).features[:, near].any()

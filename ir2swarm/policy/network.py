@@ -54,6 +54,8 @@ PRESETS = {
     "small-12": NetConfig(n_features=12, dim=64, encoder_layers=3, heads=4, ff_dim=256),
     # "small" reading `allocated` too (session 22), widened from a 12-input model by `init_from`
     "small-13": NetConfig(n_features=13, dim=64, encoder_layers=3, heads=4, ff_dim=256),
+    # "small" reading `near_team` too (session 23)
+    "small-14": NetConfig(n_features=14, dim=64, encoder_layers=3, heads=4, ff_dim=256),
     "tiny": NetConfig(dim=16, encoder_layers=1, heads=2, ff_dim=32),  # tests only
 }
 
