@@ -1,7 +1,10 @@
 """Diagnostic (session 23): does keeping a team together pay under the paper's comms? Pursuit with
 viewpoints far from every teammate (linked: where it is; absent, heard within claim_max_age: where
 pursuit predicts it) scored down: weight exp(-max(0, d - R) / L), d the straight-line distance.
-Usage: python scripts/cohesion_probe.py PRESET SEED EPISODES R L OUT.json"""
+Usage: python scripts/cohesion_probe.py PRESET SEED EPISODES R L OUT.json
+This is how the probe was first run; the same weighting is now pursuit's `cohesion_radius` /
+`cohesion_length` knob (the two gave identical episodes on 4 hybrid maps), so prefer
+`ir2swarm eval --config configs/diag-hybrid-cohesive.yaml --planner pursuit`."""
 import json, sys
 import numpy as np
 import yaml
