@@ -160,8 +160,8 @@ def build_observation(graph: Any, robot_xy, teammates: Mapping[int, Any], own_ex
         ids = np.fromiter(visited.keys(), np.int64) if isinstance(visited, Mapping) else np.asarray(list(visited), np.int64)
         feats[:, 10] = allocated_path(g, current, teammates, linked, robot_id, own_goal, step, ids, p)
     if linked is not None and step is not None:
-        feats[:, 11] = near_team(g.xy, [t.position for k, t in known.items()
-                                        if k in linked or step - int(getattr(t, "step", step)) <= p.near_max_age], p)
+        anchors = [t.position for k, t in known.items() if k in linked or step - int(getattr(t, "step", step)) <= p.near_max_age]
+        feats[:, 11] = cohesion_factor(g.xy, anchors, p.near_radius, p.near_length)
 
     adjacency = np.zeros((n, n), dtype=bool)
     rows = np.repeat(np.arange(n), np.diff(g.adjacency.indptr))
@@ -173,13 +173,14 @@ def build_observation(graph: Any, robot_xy, teammates: Mapping[int, Any], own_ex
     return Observation(g.ids, g.xy, feats, adjacency, current, neighbor_indices, neighbor_indices >= 0)
 
 
-def near_team(xy: np.ndarray, anchors: list, p: ObservationParams) -> np.ndarray:
-    """float32 [N]: exp(-max(0, d - near_radius) / near_length), d a node's distance to the nearest
-    anchor (teammate position); 1 everywhere with no anchor (nobody to stay near)."""
+def cohesion_factor(xy: np.ndarray, anchors: list, radius: float, length: float) -> np.ndarray:
+    """float64 [N]: exp(-max(0, d - radius) / length), d a point's distance to the nearest anchor
+    (teammate position); 1 everywhere with no anchor (nobody to stay near). Pursuit's cohesion
+    weight of its viewpoints and, at the graph's nodes, the `near_team` input."""
     if not anchors:
-        return np.ones(len(xy), dtype=np.float32)
+        return np.ones(len(xy))
     d = np.sqrt(nearest_sq_distance(xy, np.asarray([a[:2] for a in anchors], dtype=float)))
-    return np.exp(-np.maximum(0.0, d - p.near_radius) / p.near_length).astype(np.float32)
+    return np.exp(-np.maximum(0.0, d - radius) / length)
 
 
 def guidepost(ids: np.ndarray, visited, cap: float) -> np.ndarray:

@@ -55,6 +55,7 @@ import numpy as np
 from scipy.sparse.csgraph import dijkstra
 
 from ir2swarm.allocation import greedy_assign  # noqa: F401  (pursuit's allocation step; tests import it here)
+from ir2swarm.observation import cohesion_factor
 from ir2swarm.planners.base import Decision, RobotView, check_params
 from ir2swarm.planners.common import MOTION_DEFAULTS, GraphPlanner, split_route
 from ir2swarm.sim import TeammateRecord
@@ -361,17 +362,13 @@ class PursuitPlanner(GraphPlanner):
         cohesion_length) for a viewpoint d > radius (straight line) from every teammate, linked
         ones where they are, absent ones heard within claim_max_age where they are predicted (the
         privileged oracle discounts more)."""
-        w = np.ones(len(vxy))
         radius = float(self.knobs["cohesion_radius"])
         if radius <= 0 or len(vxy) == 0:
-            return w
+            return np.ones(len(vxy))
         anchors = [np.asarray(view.teammates[k].position[:2], float) for k in view.connected if k in view.teammates]
         anchors += [predict_position(rec, view.step, self.speed(view))[:2] for k, rec in sorted(view.teammates.items())
                     if k not in view.connected and view.step - rec.step <= self.knobs["claim_max_age"]]
-        if not anchors:
-            return w
-        d = np.sqrt(((np.asarray(vxy, float)[:, None, :] - np.asarray(anchors)[None]) ** 2).sum(-1)).min(1)
-        return np.exp(-np.maximum(0.0, d - radius) / float(self.knobs["cohesion_length"]))
+        return cohesion_factor(np.asarray(vxy, float), anchors, radius, float(self.knobs["cohesion_length"]))
 
     def scores(self, cost: np.ndarray, counts: np.ndarray, claimed: np.ndarray, rivals: np.ndarray) -> np.ndarray:
         """Cluster scores per team row: frontier cells per path cost, discounted where an absent
