@@ -125,6 +125,9 @@ class TrainConfig:
     workers: Optional[int] = None  # Ray rollout actors; None = one per core; 0 = roll out in the driver process
     map_surplus: bool = True  # False = the ablation: feature zeroed and no r_s reward
     checkpoint_minutes: float = 3.0
+    # also keep the BC dataset and SAC replay (OUT/buffers.npz, git-ignored), so --resume samples
+    # from what the stopped run held; without the file a resumed run starts them empty
+    checkpoint_buffers: bool = True
     maps: MapsConfig = field(default_factory=MapsConfig)
     bc: BCConfig = field(default_factory=BCConfig)
     sac: SACConfig = field(default_factory=SACConfig)

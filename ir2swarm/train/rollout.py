@@ -71,6 +71,9 @@ class Rollouts:
         env_cfg = cfg.env_config(spec.get("max_steps"), spec.get("kind"))
         env = SwarmEnv(env_cfg, cfg.reward, teacher=teacher, map_surplus=cfg.map_surplus, policy=self.policy)
         rng = np.random.default_rng(spec["seed"])
+        # the episode's own stream for SAC's sampled actions: an episode is a function of the
+        # weights and its spec, whichever actor runs it and whether the run was resumed
+        actions_rng = torch.Generator().manual_seed(int(spec["seed"]))
         preps = env.reset(load_episode_map(spec), int(spec["n_robots"]), int(spec["seed"]))
         samples, transitions = [], []
         pending: list[dict | None] = [None] * env.n_robots  # each robot's transition awaiting its s'
@@ -86,7 +89,8 @@ class Rollouts:
             if live:
                 logits = self.allowed_logits(env, preps, live, [inputs[i] for i in live])
                 if mode == "sac":
-                    picks = torch.distributions.Categorical(logits=logits).sample().tolist()
+                    probs = torch.softmax(logits, dim=-1)
+                    picks = torch.multinomial(probs, 1, generator=actions_rng).squeeze(-1).tolist()
                 else:
                     picks = logits.argmax(-1).tolist()
                 for i, a in zip(live, picks):

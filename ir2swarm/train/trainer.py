@@ -29,6 +29,7 @@ from ir2swarm.config import ConfigError
 from ir2swarm.eval.harness import episode_seed
 from ir2swarm.maps import load_map_folder
 from ir2swarm.policy import PolicyNet, load_model, net_config, save_model
+from ir2swarm.train.buffers import BufferFileError, load_buffers, save_buffers
 from ir2swarm.train.config import TrainConfig
 from ir2swarm.train.rollout import Rollouts
 from ir2swarm.train.sac import BCLearner, SACLearner, SampleBuffer
@@ -241,7 +242,13 @@ class Trainer:
                             "replay": {"size": len(self.replay), "added": self.replay.added}},
                 "val_reference": self.val_reference, "last_val": self.last_val}
 
+    def buffer_stamp(self) -> dict[str, int]:
+        return {"episode": self.episode, "updates": self.updates, "dataset": self.dataset.added,
+                "replay": self.replay.added}
+
     def save(self) -> None:
+        if self.cfg.checkpoint_buffers:  # first, so a checkpoint never names buffers not yet written
+            save_buffers(self.out / "buffers.npz", {"dataset": self.dataset, "replay": self.replay}, self.buffer_stamp())
         ckpt = self.out / "checkpoint.pt"
         tmp = ckpt.with_suffix(".tmp")
         torch.save(self.state(), tmp)
@@ -273,7 +280,18 @@ class Trainer:
         self.replay.added = data["buffers"]["replay"]["added"]
         self.val_reference = data.get("val_reference")
         self.last_val = data.get("last_val") or {}
+        if self.cfg.checkpoint_buffers:
+            self.load_buffers()
         self.trim_log()
+
+    def load_buffers(self) -> None:
+        try:
+            why = load_buffers(self.out / "buffers.npz", {"dataset": self.dataset, "replay": self.replay},
+                               self.buffer_stamp())
+        except BufferFileError as exc:
+            why = str(exc)
+        if why is not None:
+            sys.stderr.write(f"resume: training buffers start empty ({why})\n")
 
     def trim_log(self) -> None:
         """Drop log rows written after the checkpoint (a run stopped between two checkpoints
