@@ -763,13 +763,13 @@ def test_sac_micro_batches_give_the_whole_batch_s_gradient(tmp_path, warmup):
     """`micro_batch`: the batch runs in size-sorted pieces, each padded to its own largest graph;
     the losses are sums over the batch / its size, so the gradients (critics on TD or Monte-Carlo
     targets; policy with its KL and BC terms) and the reported losses are the whole batch's up to
-    float rounding. Gradients, not the weights after the step: Adam's step hides a loss scaled
+    float rounding (the CQL term too). Gradients, not the weights after the step: Adam's step hides a loss scaled
     wrongly, and turns the rounding noise of a zero gradient (attention's key bias) into +-lr."""
     import copy
 
     from ir2swarm.train.sac import SACLearner, size_sorted_pieces
 
-    cfg, tr = sac_rollout(tmp_path, f"{{critic_warmup: {warmup}, warmup_target: mc, kl_weight: 1.0, bc_weight: 0.5, micro_batch: 0}}")
+    cfg, tr = sac_rollout(tmp_path, f"{{critic_warmup: {warmup}, warmup_target: mc, kl_weight: 1.0, bc_weight: 0.5, micro_batch: 0, cql_weight: 1.0}}")
     sizes = [t["obs"].n_nodes for t in tr]
     assert len(set(sizes)) > 1  # the graphs grow over the episode: pieces pad differently
     pieces = size_sorted_pieces(sizes, 5)
@@ -808,3 +808,40 @@ def test_bc_micro_batches_give_the_whole_batch_s_gradient(tmp_path):
     assert np.isclose(a["bc_loss"], b["bc_loss"], rtol=1e-5) and a["bc_acc"] == b["bc_acc"]
     for (name, p), q in zip(whole.policy.named_parameters(), parts.policy.parameters()):
         assert torch.allclose(p.grad, q.grad, rtol=1e-3, atol=1e-7), name
+
+
+def test_cql_presses_down_the_slots_the_replay_never_took(tmp_path):
+    """`cql_weight`: trained on the same transitions, conservative critics value the slots that
+    were taken above the others by more than plain critics do; 0 leaves the loss as it was."""
+    import copy
+
+    from ir2swarm.policy import collate
+    from ir2swarm.train.sac import SACLearner
+
+    cfg, tr = sac_rollout(tmp_path, "{critic_warmup: 1000, warmup_target: mc, critic_lr: 0.003}")
+    torch.manual_seed(5)
+    plain = SACLearner(PolicyNet(net_config("tiny")), cfg.sac, 30)
+    conservative = copy.deepcopy(plain)
+    conservative.cfg = dataclasses.replace(cfg.sac, cql_weight=5.0)
+    for _ in range(15):
+        a, b = plain.update(tr), conservative.update(tr)
+    assert "cql_gap" not in a and np.isfinite(b["cql_gap"]) and b["cql_gap"] > 0
+
+    def taken_over_rest(learner) -> float:
+        with torch.no_grad():
+            s = collate([t["obs"] for t in tr])
+            q1, _ = learner.critic(s)
+        mask = s["slot_mask"]
+        taken = torch.as_tensor([t["action"] for t in tr])
+        rest = mask.clone()
+        rest[torch.arange(len(tr)), taken] = False
+        keep = rest.any(-1)
+        q_taken = q1.gather(1, taken[:, None])[:, 0]
+        q_rest = (q1 * rest).sum(-1) / rest.sum(-1).clamp(min=1)
+        return (q_taken - q_rest)[keep].mean().item()
+
+    assert taken_over_rest(conservative) > taken_over_rest(plain) + 0.05
+    with pytest.raises(ConfigError, match="cql_weight"):
+        p = tmp_path / "bad.yaml"
+        p.write_text("sac: {cql_weight: -1}\n")
+        load_train_config(p)

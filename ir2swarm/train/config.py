@@ -94,6 +94,12 @@ class SACConfig:
     # its first SAC step came (the warm start): lets the critics improve on the warm start without
     # pulling it toward the teacher as `bc_weight` does
     kl_weight: float = 0.0
+    # conservative critics (CQL(H), Kumar et al. 2020, discrete form): adds this weight times
+    # logsumexp_a' Q(s, a') - Q(s, a) to each critic's loss, pressing down the slots the replay
+    # never took. Session 24: the plain critics' own argmax agreed with the warm-started policy on
+    # 8 % of decisions and, followed greedily, failed 3 of 6 hybrid episodes (extrapolation to
+    # untried slots), so a policy step toward them moved it the wrong way
+    cql_weight: float = 0.0
     # an update runs the batch in pieces of this many transitions of similar node counts (0 = one
     # piece): the same gradient, but each piece padded to its own largest graph, not the batch's
     micro_batch: int = 16
@@ -170,6 +176,8 @@ def load_train_config(path: str | Path | None, overrides: dict | None = None) ->
             raise ConfigError(f"sac.warmup_target: expected td or mc, got {cfg.sac.warmup_target!r}")
         if cfg.sac.kl_weight < 0:
             raise ConfigError(f"sac.kl_weight: must be >= 0, got {cfg.sac.kl_weight}")
+        if cfg.sac.cql_weight < 0:
+            raise ConfigError(f"sac.cql_weight: must be >= 0, got {cfg.sac.cql_weight}")
         if cfg.bc.select_rule not in ("best", "improve"):
             raise ConfigError(f"bc.select_rule: expected best or improve, got {cfg.bc.select_rule!r}")
         if cfg.bc.select_rule == "improve" and not {"teacher", "greedy"} <= set(cfg.bc.select):

@@ -107,7 +107,7 @@ class SACLearner:
         warming = self.updates < cfg.critic_warmup
 
         self.q_opt.zero_grad()
-        batches, q_loss, q_sum = [], 0.0, 0.0
+        batches, q_loss, q_sum, cql_sum = [], 0.0, 0.0, 0.0
         for idx in pieces:
             part = [items[i] for i in idx]
             s = collate([t["obs"] for t in part])
@@ -127,6 +127,11 @@ class SACLearner:
             q1, q2 = self.critic(s)
             q1a, q2a = q1.gather(1, a[:, None])[:, 0], q2.gather(1, a[:, None])[:, 0]
             loss = (F.mse_loss(q1a, y, reduction="sum") + F.mse_loss(q2a, y, reduction="sum")) / n
+            if cfg.cql_weight > 0:
+                mask = s["slot_mask"]
+                gap = sum((qi.masked_fill(~mask, float("-inf")).logsumexp(-1) - qa).sum() for qi, qa in ((q1, q1a), (q2, q2a)))
+                loss = loss + cfg.cql_weight * gap / n
+                cql_sum += gap.item() / 2
             loss.backward()
             q_loss += loss.item()
             q_sum += q1a.sum().item()
@@ -135,6 +140,8 @@ class SACLearner:
         self.q_opt.step()
 
         out = {"q_loss": q_loss, "q_mean": q_sum / n, "alpha": alpha.item()}
+        if cfg.cql_weight > 0:
+            out["cql_gap"] = cql_sum / n  # mean logsumexp Q - Q(s, a) over the two critics
         if not warming:
             if cfg.kl_weight > 0 and self.anchor is None:
                 self.anchor = copy.deepcopy(self.policy).requires_grad_(False)

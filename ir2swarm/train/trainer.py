@@ -38,7 +38,7 @@ CHECKPOINT_FORMAT = 1
 LOG_FIELDS = ["wall_s", "stage", "phase", "episode", "updates", "map", "n_robots", "return", "success", "steps",
               "distance_max", "beta", "teacher_agreement", "bc_loss", "bc_acc", "q_loss", "pi_loss", "alpha",
               "entropy", "val_success", "val_distance", "teacher_val_distance", "winner",
-              "relabelled"]
+              "relabelled", "cql_gap"]
 _TRAIN_TAG = 0x1C2  # first word of every training seed: a stream of its own
 
 
