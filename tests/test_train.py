@@ -845,3 +845,26 @@ def test_cql_presses_down_the_slots_the_replay_never_took(tmp_path):
         p = tmp_path / "bad.yaml"
         p.write_text("sac: {cql_weight: -1}\n")
         load_train_config(p)
+
+
+def test_policy_every_delays_the_policy_steps_not_the_critic_steps(tmp_path):
+    from ir2swarm.train.sac import SACLearner
+
+    cfg, tr = sac_rollout(tmp_path, "{critic_warmup: 1, policy_every: 3}")
+    torch.manual_seed(3)
+    learner = SACLearner(PolicyNet(net_config("tiny")), cfg.sac, 30)
+    moved = []
+    for _ in range(7):
+        pi0 = _params(learner.policy)
+        q0 = _params(learner.critic)
+        stats = learner.update(tr)
+        pi_moved = any(not torch.equal(v, learner.policy.state_dict()[k]) for k, v in pi0.items())
+        q_moved = any(not torch.equal(v, learner.critic.state_dict()[k]) for k, v in q0.items())
+        assert q_moved and pi_moved == ("pi_loss" in stats)
+        moved.append(pi_moved)
+    # update 0 is the warm-up; past it the policy steps on updates 1, 4, 7 -> indices 1 and 4
+    assert moved == [False, True, False, False, True, False, False]
+    p = tmp_path / "bad.yaml"
+    p.write_text("sac: {policy_every: 0}\n")
+    with pytest.raises(ConfigError, match="policy_every"):
+        load_train_config(p)

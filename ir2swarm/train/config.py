@@ -100,6 +100,11 @@ class SACConfig:
     # 8 % of decisions and, followed greedily, failed 3 of 6 hybrid episodes (extrapolation to
     # untried slots), so a policy step toward them moved it the wrong way
     cql_weight: float = 0.0
+    # the policy (and alpha) step on every policy_every-th update past the warm-up, the critics on
+    # every one (delayed policy updates, as TD3): the critics keep ahead of the policy they steer.
+    # Session 24: critics trained 840 updates under a fixed policy steered greedy episodes to
+    # success on 6 of 6 maps; those of a run whose policy moved from its 200th update, 3 of 6
+    policy_every: int = 1
     # an update runs the batch in pieces of this many transitions of similar node counts (0 = one
     # piece): the same gradient, but each piece padded to its own largest graph, not the batch's
     micro_batch: int = 16
@@ -176,6 +181,8 @@ def load_train_config(path: str | Path | None, overrides: dict | None = None) ->
             raise ConfigError(f"sac.warmup_target: expected td or mc, got {cfg.sac.warmup_target!r}")
         if cfg.sac.kl_weight < 0:
             raise ConfigError(f"sac.kl_weight: must be >= 0, got {cfg.sac.kl_weight}")
+        if cfg.sac.policy_every < 1:
+            raise ConfigError(f"sac.policy_every: must be >= 1, got {cfg.sac.policy_every}")
         if cfg.sac.cql_weight < 0:
             raise ConfigError(f"sac.cql_weight: must be >= 0, got {cfg.sac.cql_weight}")
         if cfg.bc.select_rule not in ("best", "improve"):

@@ -105,6 +105,7 @@ class SACLearner:
         pieces = size_sorted_pieces([t["obs"].n_nodes for t in items], cfg.micro_batch)
         alpha = self.log_alpha.exp().detach()
         warming = self.updates < cfg.critic_warmup
+        policy_step = not warming and (self.updates - cfg.critic_warmup) % cfg.policy_every == 0
 
         self.q_opt.zero_grad()
         batches, q_loss, q_sum, cql_sum = [], 0.0, 0.0, 0.0
@@ -142,7 +143,7 @@ class SACLearner:
         out = {"q_loss": q_loss, "q_mean": q_sum / n, "alpha": alpha.item()}
         if cfg.cql_weight > 0:
             out["cql_gap"] = cql_sum / n  # mean logsumexp Q - Q(s, a) over the two critics
-        if not warming:
+        if policy_step:
             if cfg.kl_weight > 0 and self.anchor is None:
                 self.anchor = copy.deepcopy(self.policy).requires_grad_(False)
             n_labelled = sum(t["label"] >= 0 for t in items) if cfg.bc_weight > 0 else 0
