@@ -4,7 +4,9 @@
 # policy finishes (`scripts/critic_probe.py`), and their argmax was the policy's on 8 % of the
 # decisions: a policy step toward them moves the policy the wrong way. Here the policy stays 2w
 # (sampled, as SAC rolls out) and only the critics train (TD targets, the authors' batch and 8
-# updates per episode); judge them with `python scripts/critic_probe.py models/train/stage2-critics/checkpoint.pt 6`.
+# updates per episode); judge them with `python scripts/critic_probe.py models/train/stage2-critics/checkpoint.pt 12`.
+# Session 24 (one core): greedy on its critics failed 0 of 6 probe maps at 840 updates (D 1363 against
+# the policy's 1188), 2 of 6 at 1032.
 stage: 2
 network: small-12
 init_from: models/train/stage2w/model.pt

@@ -1,7 +1,9 @@
 # Curriculum stage 2, SAC steered by critics that can steer (session 24, for the next session).
 # The policy from 2w; the critics from `configs/train-stage2-critics.yaml` (trained under the fixed
-# 2w policy until, followed greedily, they finished 6 of 6 probe maps: `python
-# scripts/critic_probe.py models/train/stage2-critics/checkpoint.pt 6`). Against stage2-sac-long
+# 2w policy; followed greedily they failed 0 of 6 probe maps after 840 updates, 2 of 6 after 1032:
+# not yet reliable. Probe them first: `python scripts/critic_probe.py
+# models/train/stage2-critics/checkpoint.pt 12`, and start this run only once they finish the
+# probe maps at about the policy's D). Against stage2-sac-long
 # (critics that had not learnt to rank the slots when its policy began to move: 3 of 6 probe maps
 # failed, and its policy drifted to +34 +- 36 cells against 2w on 100 maps of eval seed 0): 200
 # more critic steps on the new replay before the policy moves, then one policy step per 4 critic

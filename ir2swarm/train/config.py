@@ -102,8 +102,9 @@ class SACConfig:
     cql_weight: float = 0.0
     # the policy (and alpha) step on every policy_every-th update past the warm-up, the critics on
     # every one (delayed policy updates, as TD3): the critics keep ahead of the policy they steer.
-    # Session 24: critics trained 840 updates under a fixed policy steered greedy episodes to
-    # success on 6 of 6 maps; those of a run whose policy moved from its 200th update, 3 of 6
+    # Session 24: the critics of a run whose policy moved from its 200th update, followed
+    # greedily, failed 3 of 6 probe maps; critics trained under a fixed policy failed 0 of 6 after
+    # 840 updates and 2 of 6 after 1032 (`scripts/critic_probe.py`)
     policy_every: int = 1
     # an update runs the batch in pieces of this many transitions of similar node counts (0 = one
     # piece): the same gradient, but each piece padded to its own largest graph, not the batch's
