@@ -6,7 +6,7 @@
 # (sampled, as SAC rolls out) and only the critics train (TD targets, the authors' batch and 8
 # updates per episode); judge them with `python scripts/critic_probe.py models/train/stage2-critics/checkpoint.pt 12`.
 # Session 24 (one core): greedy on its critics failed 0 of 6 probe maps at 840 updates (D 1363 against
-# the policy's 1188), 2 of 6 at 1032.
+# the policy's 1188), 2 of 6 at 1032, 4 of 12 at 1480 (the end of the session-24 run, 75 min): not reliable.
 stage: 2
 network: small-12
 init_from: models/train/stage2w/model.pt

@@ -1,14 +1,15 @@
-# Curriculum stage 2, SAC steered by critics that can steer (session 24, for the next session).
-# The policy from 2w; the critics from `configs/train-stage2-critics.yaml` (trained under the fixed
-# 2w policy; followed greedily they failed 0 of 6 probe maps after 840 updates, 2 of 6 after 1032:
-# not yet reliable. Probe them first: `python scripts/critic_probe.py
-# models/train/stage2-critics/checkpoint.pt 12`, and start this run only once they finish the
-# probe maps at about the policy's D). Against stage2-sac-long
-# (critics that had not learnt to rank the slots when its policy began to move: 3 of 6 probe maps
-# failed, and its policy drifted to +34 +- 36 cells against 2w on 100 maps of eval seed 0): 200
-# more critic steps on the new replay before the policy moves, then one policy step per 4 critic
-# steps (`policy_every`), so the critics keep up with the policy they steer. Re-probe the critics
-# at every checkpoint; judge snapshots on 100 maps of eval seed 0 against models/eval/2w-hybrid-s0.json.
+# Curriculum stage 2, SAC steered by critics that can steer (session 24, for a later session).
+# The policy from 2w; the critics from `configs/train-stage2-critics.yaml`, trained under the fixed
+# 2w policy. Followed greedily those failed 0 of 6 probe maps after 840 updates, 2 of 6 after 1032
+# and 4 of 12 after 1480: not reliable yet. Probe them first (`python scripts/critic_probe.py
+# models/train/stage2-critics/checkpoint.pt 12`) and start this run only once greedy on them
+# finishes the probe maps at about the policy's D.
+# Against stage2-sac-long (its critics could not rank the slots when its policy began to move:
+# greedy on them failed 3 of 6 probe maps, and its policy drifted to +34 +- 36 cells against 2w on
+# 100 maps of eval seed 0): 200 more critic steps on the new replay before the policy moves, then
+# one policy step per 4 critic steps (`policy_every`), so the critics keep up with the policy they
+# steer. Re-probe the critics at every checkpoint; judge snapshots on 100 maps of eval seed 0
+# against models/eval/2w-hybrid-s0.json.
 stage: 2
 network: small-12
 init_from: models/train/stage2w/model.pt

@@ -104,7 +104,7 @@ class SACConfig:
     # every one (delayed policy updates, as TD3): the critics keep ahead of the policy they steer.
     # Session 24: the critics of a run whose policy moved from its 200th update, followed
     # greedily, failed 3 of 6 probe maps; critics trained under a fixed policy failed 0 of 6 after
-    # 840 updates and 2 of 6 after 1032 (`scripts/critic_probe.py`)
+    # 840 updates, 2 of 6 after 1032 and 4 of 12 after 1480 (`scripts/critic_probe.py`)
     policy_every: int = 1
     # an update runs the batch in pieces of this many transitions of similar node counts (0 = one
     # piece): the same gradient, but each piece padded to its own largest graph, not the batch's
