@@ -79,6 +79,10 @@ def test_buffers_from_another_checkpoint_or_damaged_are_refused_and_leave_the_bu
     (tmp_path / "bad.npz").write_bytes(b"not a zip")
     with pytest.raises(BufferFileError, match="unreadable"):
         load_buffers(tmp_path / "bad.npz", target, {})
+    whole = (tmp_path / "b.npz").read_bytes()
+    (tmp_path / "short.npz").write_bytes(whole[: len(whole) // 2])  # cut short (a full disk)
+    with pytest.raises(BufferFileError, match="unreadable"):
+        load_buffers(tmp_path / "short.npz", target, {"episode": 4, "updates": 9})
     # a pickled object array is never unpickled
     np.savez(tmp_path / "obj.npz", format=np.array(1), evil=np.array([{"a": 1}], dtype=object))
     with pytest.raises(BufferFileError):

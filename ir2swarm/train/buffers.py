@@ -11,6 +11,7 @@ fresh clone starts with empty buffers and says so.
 from __future__ import annotations
 
 import os
+import zipfile
 from pathlib import Path
 
 import numpy as np
@@ -107,7 +108,7 @@ def load_buffers(path: str | Path, buffers: dict, stamp: dict[str, int]) -> str 
     try:
         with np.load(path, allow_pickle=False) as z:
             data = {k: z[k] for k in z.files}
-    except (OSError, ValueError) as exc:
+    except (OSError, ValueError, EOFError, zipfile.BadZipFile) as exc:  # e.g. cut short by a full disk
         raise BufferFileError(f"{path}: unreadable buffer file ({exc})") from None
     if int(data.get("format", -1)) != FORMAT:
         raise BufferFileError(f"{path}: buffer file format {data.get('format')} (this code reads {FORMAT})")
