@@ -125,3 +125,18 @@ def test_a_resumed_run_ends_where_an_uninterrupted_one_does(tmp_path, keep):
     a, b = _weights(whole), _weights(second)
     same = all(torch.equal(a[k], b[k]) for k in a)
     assert same == keep
+
+
+def test_a_failed_buffer_write_still_checkpoints(tmp_path, monkeypatch, capsys):
+    import ir2swarm.train.trainer as trainer_module
+
+    def full_disk(*args, **kwargs):
+        raise OSError(28, "No space left on device")
+
+    monkeypatch.setattr(trainer_module, "save_buffers", full_disk)
+    cfg = load_train_config(SMOKE, {"out": str(tmp_path / "run"), "validation": {"episodes": 0}})
+    trainer = Trainer(cfg, progress=False)
+    trainer.run()
+    assert "not saved" in capsys.readouterr().err
+    resumed = Trainer(cfg, resume=True, progress=False)  # the checkpoint was written all the same
+    assert resumed.episode == trainer.episode and len(resumed.replay) == 0

@@ -248,7 +248,11 @@ class Trainer:
 
     def save(self) -> None:
         if self.cfg.checkpoint_buffers:  # first, so a checkpoint never names buffers not yet written
-            save_buffers(self.out / "buffers.npz", {"dataset": self.dataset, "replay": self.replay}, self.buffer_stamp())
+            try:
+                save_buffers(self.out / "buffers.npz", {"dataset": self.dataset, "replay": self.replay},
+                             self.buffer_stamp())
+            except OSError as exc:  # e.g. a full disk: keep the checkpoint; a resume refills the buffers
+                sys.stderr.write(f"\n(training buffers not saved: {exc})\n")
         ckpt = self.out / "checkpoint.pt"
         tmp = ckpt.with_suffix(".tmp")
         torch.save(self.state(), tmp)
