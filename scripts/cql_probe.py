@@ -20,7 +20,7 @@ from ir2swarm.graph import GraphParams
 from ir2swarm.policy import PolicyNet, net_config
 from ir2swarm.train.config import TrainConfig
 from ir2swarm.train.rollout import Rollouts
-from ir2swarm.train.sac import SACLearner, add_returns
+from ir2swarm.train.sac import CriticGreedy, SACLearner, add_returns
 
 path, n_collect, n_updates, n_probe = sys.argv[1], int(sys.argv[2]), int(sys.argv[3]), int(sys.argv[4])
 weights = [float(w) for w in sys.argv[5:]]
@@ -43,16 +43,6 @@ for k in range(n_collect):
     add_returns(tr, gamma)
     items += tr
 print(json.dumps({"collected": len(items), "episodes": n_collect}), flush=True)
-
-
-class CriticAsPolicy(torch.nn.Module):
-    def __init__(self, critic):
-        super().__init__()
-        self.critic = critic
-
-    def forward(self, batch):
-        q1, q2 = self.critic(batch)
-        return torch.minimum(q1, q2).masked_fill(~batch["slot_mask"], float("-inf"))
 
 
 def probe(name):
@@ -82,6 +72,6 @@ for w in weights:
         stats.append(learner.update([items[i] for i in rng.integers(0, len(items), sac_cfg.batch)]))
     last = {k: float(np.mean([s.get(k, np.nan) for s in stats[-20:]])) for k in stats[-1]}
     print(json.dumps({"cql_weight": w, "target": target, "gamma": gamma, "updates": n_updates, **{k: round(v, 4) for k, v in last.items()}}), flush=True)
-    worker.policy = CriticAsPolicy(learner.critic).eval()
+    worker.policy = CriticGreedy(learner.critic).eval()
     probe(f"critic cql {w}")
     worker.policy = policy_net

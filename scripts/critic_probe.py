@@ -15,7 +15,7 @@ from ir2swarm.policy import collate, masked_distribution
 from ir2swarm.train.config import TrainConfig
 from ir2swarm.config import from_dict
 from ir2swarm.train.rollout import Rollouts
-from ir2swarm.train.sac import SACLearner
+from ir2swarm.train.sac import CriticGreedy, SACLearner
 from ir2swarm.policy import PolicyNet, net_config
 from ir2swarm.graph import GraphParams
 
@@ -77,19 +77,9 @@ print(json.dumps({k: round(float(v), 4) if isinstance(v, float) else v for k, v 
 # Greedy episodes on the same maps: the policy's argmax, then the critics' (argmax of min(Q1, Q2)
 # over the slots the planner allows): if the critics' slot preferences were right, following them
 # would not cost D.
-class CriticAsPolicy(torch.nn.Module):
-    def __init__(self, critic):
-        super().__init__()
-        self.critic = critic
-
-    def forward(self, batch):
-        q1, q2 = self.critic(batch)
-        return torch.minimum(q1, q2).masked_fill(~batch["slot_mask"], float("-inf"))
-
-
 for name in ("policy", "critic"):
     if name == "critic":
-        worker.policy = CriticAsPolicy(learner.critic).eval()
+        worker.policy = CriticGreedy(learner.critic).eval()
     ds = []
     for k in range(episodes):
         spec = {"mode": "greedy", "seed": seed + k, "map_seed": seed + k, "kind": "hybrid", "n_robots": 4, "max_steps": 196}

@@ -868,3 +868,19 @@ def test_policy_every_delays_the_policy_steps_not_the_critic_steps(tmp_path):
     p.write_text("sac: {policy_every: 0}\n")
     with pytest.raises(ConfigError, match="policy_every"):
         load_train_config(p)
+
+
+def test_critic_greedy_reads_the_smaller_critic_and_closes_empty_slots(tmp_path):
+    from ir2swarm.policy import TwinCritic, collate
+    from ir2swarm.train.sac import CriticGreedy
+
+    _, tr = sac_rollout(tmp_path, "{}")
+    torch.manual_seed(4)
+    critic = TwinCritic(net_config("tiny"))
+    s = collate([t["obs"] for t in tr[:6]])
+    with torch.no_grad():
+        q1, q2 = critic(s)
+        logits = CriticGreedy(critic)(s)
+    mask = s["slot_mask"]
+    assert torch.isinf(logits[~mask]).all() and (logits[~mask] < 0).all()
+    assert torch.equal(logits[mask], torch.minimum(q1, q2)[mask]) and not torch.equal(q1[mask], q2[mask])

@@ -227,3 +227,17 @@ def add_returns(transitions: list[dict], gamma: float) -> None:
         for t in reversed(items):
             g = t["reward"] + gamma * g
             t["return"] = g
+
+
+class CriticGreedy(torch.nn.Module):
+    """Twin critics read as a policy's logits: min(Q1, Q2) per slot, -inf where the slot is empty.
+    Played greedily, it shows whether the critics' slot preferences are good moves
+    (`scripts/critic_probe.py`, `scripts/cql_probe.py`)."""
+
+    def __init__(self, critic: TwinCritic):
+        super().__init__()
+        self.critic = critic
+
+    def forward(self, batch: dict) -> torch.Tensor:
+        q1, q2 = self.critic(batch)
+        return torch.minimum(q1, q2).masked_fill(~batch["slot_mask"], float("-inf"))
