@@ -94,9 +94,13 @@ def save_buffers(path: str | Path, buffers: dict, stamp: dict[str, int]) -> None
     arrays.update({f"graphs.{k}": v for k, v in _table(graphs).items()})
     path = Path(path)
     tmp = path.with_name(path.name + ".tmp")
-    with open(tmp, "wb") as f:
-        np.savez(f, **arrays)
-    os.replace(tmp, path)
+    try:
+        with open(tmp, "wb") as f:
+            np.savez(f, **arrays)
+        os.replace(tmp, path)
+    except BaseException:
+        tmp.unlink(missing_ok=True)  # no half-written file left beside the run
+        raise
 
 
 def load_buffers(path: str | Path, buffers: dict, stamp: dict[str, int]) -> str | None:
