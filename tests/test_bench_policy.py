@@ -54,6 +54,21 @@ def test_network_uses_the_model_file_only_for_its_own_preset(tmp_path, monkeypat
     assert bench._network("tiny", seed=0)[1].startswith("random")
 
 
+def test_a_shipped_ensemble_is_timed_as_its_own_row_not_as_a_preset(tmp_path, monkeypatch):
+    from ir2swarm.policy import EnsemblePolicy, ensemble_models
+
+    torch.manual_seed(2)
+    a = save_model(tmp_path / "a.pt", PolicyNet(net_config("tiny")))
+    b = save_model(tmp_path / "b.pt", PolicyNet(net_config("tiny")))
+    path = save_model(tmp_path / "ir2.pt", *ensemble_models([a, b]))
+    monkeypatch.setenv("IR2SWARM_MODEL", str(path))
+    assert bench._network("tiny", seed=0)[1].startswith("random")  # members share the preset's config
+    net, source = bench._shipped_ensemble()
+    assert isinstance(net, EnsemblePolicy) and "2 members" in source
+    monkeypatch.setenv("IR2SWARM_MODEL", str(a))
+    assert bench._shipped_ensemble() is None
+
+
 def test_timed_env_behaves_as_swarm_env_and_its_twin_rebuilds_the_same_observation():
     timed, plain = bench._TimedEnv(Config()), SwarmEnv(Config())
     rebuilt = 0

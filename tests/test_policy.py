@@ -129,6 +129,60 @@ def test_averaged_model_holds_the_mean_weights_and_refuses_other_networks(tmp_pa
     assert not (tmp_path / "x.pt").exists()
 
 
+def test_ensemble_averages_the_members_distributions_and_loads_from_its_file(tmp_path, net):
+    from ir2swarm.cli import main
+    from ir2swarm.policy import EnsemblePolicy, ensemble_models
+
+    torch.manual_seed(3)
+    wide = PolicyNet(net_config({**net_config("tiny").to_dict(), "n_features": 12})).eval()  # reads one input more
+    a = save_model(tmp_path / "a.pt", net, {"episodes": 10})
+    b = save_model(tmp_path / "b.pt", wide, {"episodes": 40})
+    assert main(["train", "--ensemble", str(a), str(b), "--export", str(tmp_path / "ens.pt")]) == 0
+    ens, meta = load_model(tmp_path / "ens.pt")
+    assert isinstance(ens, EnsemblePolicy) and ens.cfg.n_features == 12  # the widest member says what to build
+    assert [m["episodes"] for m in meta["ensemble_of"]] == [10, 40] and "--ensemble" in meta["command"]
+    g = collate([random_graph(np.random.default_rng(4), 15), random_graph(np.random.default_rng(5), 9)])
+    with torch.no_grad():
+        got = ens(g)
+        want = (torch.softmax(net(g), -1) + torch.softmax(wide(g), -1)) / 2
+    real = g["slot_mask"]
+    assert torch.allclose(got.exp()[real], want[real], atol=1e-6)
+    assert torch.isinf(got[~real]).all() and (got[~real] < 0).all()  # empty slots stay closed
+    assert torch.allclose(got.exp().sum(-1), torch.ones(2), atol=1e-5)
+    # one member's file alone still decides as that member
+    solo, _ = load_model(a)
+    with torch.no_grad():
+        assert torch.equal(solo(g), net(g))
+    with pytest.raises(ModelError, match="at least two"):
+        ensemble_models([a])
+    with pytest.raises(ModelError, match="ensemble already"):
+        ensemble_models([a, tmp_path / "ens.pt"])
+    with pytest.raises(ModelError, match="cannot be weight-averaged"):
+        from ir2swarm.policy import average_models
+        average_models([tmp_path / "ens.pt", a])
+    d = save_model(tmp_path / "d.pt", wide, {"map_surplus": False})
+    with pytest.raises(ModelError, match="map_surplus"):
+        ensemble_models([a, d])
+    assert main(["train", "--ensemble", str(a), str(d), "--export", str(tmp_path / "x.pt")]) == 2
+    assert not (tmp_path / "x.pt").exists()
+    torch.save({"format": 1, "ensemble": [{"net": net.cfg.to_dict(), "policy": {}}, {"junk": 1}], "meta": {}},
+               tmp_path / "bad.pt")
+    with pytest.raises(ModelError, match="member 0"):
+        load_model(tmp_path / "bad.pt")
+
+
+def test_training_refuses_to_start_from_an_ensemble(tmp_path, net):
+    from ir2swarm.config import ConfigError
+    from ir2swarm.policy import ensemble_models
+    from ir2swarm.train.trainer import Trainer
+
+    a = save_model(tmp_path / "a.pt", net, {})
+    ens_file = save_model(tmp_path / "ens.pt", ensemble_models([a, a])[0], {})
+    trainer = Trainer.__new__(Trainer)  # init_weights reads only the file
+    with pytest.raises(ConfigError, match="ensemble"):
+        trainer.init_weights(str(ens_file))
+
+
 def test_path_features_follow_the_graph_not_the_straight_line():
     from ir2swarm.observation import FEATURES, Observation
     from ir2swarm.policy.batch import PATH_CLIP, PATH_SCALE, from_observation

@@ -140,12 +140,26 @@ def _network(preset: str, seed: int) -> tuple[PolicyNet, str]:
     if path.is_file():
         try:
             policy, _ = load_model(path)
-            if policy.cfg == cfg:
+            if isinstance(policy, PolicyNet) and policy.cfg == cfg:
                 return policy, str(path)
         except ModelError:
             pass
     torch.manual_seed(seed)
     return PolicyNet(cfg).eval(), f"random (torch seed {seed})"
+
+
+def _shipped_ensemble() -> tuple[torch.nn.Module, str] | None:
+    """The shipped model when it is an ensemble (timed as its own row: its forward is its members')."""
+    from ir2swarm.policy import EnsemblePolicy
+
+    path = default_model_path()
+    try:
+        policy, _ = load_model(path) if path.is_file() else (None, None)
+    except ModelError:
+        return None
+    if not isinstance(policy, EnsemblePolicy):
+        return None
+    return policy, f"{path} ({len(policy.members)} members)"
 
 
 def _stats(xs: list[float]) -> dict:
@@ -191,12 +205,15 @@ def _decisions(seed, steps, robots, presets, reference_every, echo) -> dict:
     gt = generate("complex", seed)
     cfg = paper_complex_config(steps, robots)
     nets = {p: _network(p, seed) for p in presets}
+    shipped = _shipped_ensemble()
+    if shipped is not None:
+        nets["ensemble"] = shipped
     env = _TimedEnv(cfg)
     rng = np.random.default_rng(seed)
     preps = env.reset(gt, robots, seed)
     n = env.n_robots
     upkeep, upkeep_cpu, rebuild, nodes, same = [], [], [], [], []
-    t = {p: {k: [] for k in ("forward", "decision", "decision_cpu", "ref_forward", "ref_decision")} for p in presets}
+    t = {p: {k: [] for k in ("forward", "decision", "decision_cpu", "ref_forward", "ref_decision")} for p in nets}
     t_start = time.perf_counter()
     with torch.inference_mode():
         while True:

@@ -2,7 +2,8 @@
 
 A model file (`torch.save` of a dict) holds `format`, `net` (the NetConfig as a dict), `policy`
 (the PolicyNet state dict) and `meta` (how it was trained: command, stage, episodes, updates,
-code version). Training checkpoints carry more (critics, optimisers, replay, RNG) and are written
+code version). An ensemble's file holds `ensemble` instead of `net` and `policy`: a list of
+{`net`, `policy`}, one per member (`ensemble_models`). Training checkpoints carry more (critics, optimisers, replay, RNG) and are written
 by `ir2swarm.train`; `export_model` strips one down to this.
 """
 
@@ -14,6 +15,7 @@ from pathlib import Path
 import torch
 
 from ir2swarm.policy.batch import GraphInput, collate, from_observation
+from ir2swarm.policy.ensemble import EnsemblePolicy
 from ir2swarm.policy.network import PRESETS, NetConfig, PolicyNet, SlotCritic, TwinCritic, masked_distribution, net_config
 
 MODEL_FORMAT = 1
@@ -30,12 +32,20 @@ def default_model_path() -> Path:
     return Path(os.environ.get("IR2SWARM_MODEL", DEFAULT_MODEL))
 
 
-def save_model(path: str | Path, policy: PolicyNet, meta: dict | None = None) -> Path:
+def _weights(policy: PolicyNet) -> dict:
+    return {"net": policy.cfg.to_dict(),
+            "policy": {k: v.detach().cpu().clone() for k, v in policy.state_dict().items()}}
+
+
+def save_model(path: str | Path, policy: PolicyNet | EnsemblePolicy, meta: dict | None = None) -> Path:
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    state = {k: v.detach().cpu().clone() for k, v in policy.state_dict().items()}
+    if isinstance(policy, EnsemblePolicy):
+        body = {"ensemble": [_weights(m) for m in policy.members]}
+    else:
+        body = _weights(policy)
     tmp = path.with_suffix(path.suffix + ".tmp")
-    torch.save({"format": MODEL_FORMAT, "net": policy.cfg.to_dict(), "policy": state, "meta": dict(meta or {})}, tmp)
+    torch.save({"format": MODEL_FORMAT, **body, "meta": dict(meta or {})}, tmp)
     os.replace(tmp, path)  # never leave a half-written model behind
     return path
 
@@ -43,8 +53,9 @@ def save_model(path: str | Path, policy: PolicyNet, meta: dict | None = None) ->
 _CACHE: dict[tuple[str, float], tuple[PolicyNet, dict]] = {}
 
 
-def load_model(path: str | Path | None = None) -> tuple[PolicyNet, dict]:
-    """(policy in eval mode, meta). Cached per process: every robot of an episode shares one copy."""
+def load_model(path: str | Path | None = None) -> tuple[PolicyNet | EnsemblePolicy, dict]:
+    """(policy in eval mode, meta). Cached per process: every robot of an episode shares one copy.
+    An ensemble file gives an EnsemblePolicy (inference only: training refuses it)."""
     p = Path(path) if path else default_model_path()
     try:
         key = (str(p.resolve()), p.stat().st_mtime)
@@ -57,17 +68,56 @@ def load_model(path: str | Path | None = None) -> tuple[PolicyNet, dict]:
         data = torch.load(p, map_location="cpu", weights_only=True)
     except Exception as exc:  # torch raises many types for a corrupt or foreign file
         raise ModelError(f"{p}: not a readable model file ({exc})") from None
-    if not isinstance(data, dict) or "policy" not in data or "net" not in data:
-        raise ModelError(f"{p}: not an ir2swarm model (needs 'net' and 'policy'; a training checkpoint? "
-                         "use the models/ file or `ir2swarm train --export`)")
-    policy = PolicyNet(net_config(data["net"]))
-    try:
-        policy.load_state_dict(data["policy"])
-    except RuntimeError as exc:
-        raise ModelError(f"{p}: weights do not match the network config ({exc})") from None
+    if isinstance(data, dict) and "ensemble" in data:
+        members = data["ensemble"]
+        if not isinstance(members, list) or len(members) < 2:
+            raise ModelError(f"{p}: an ensemble file needs a list of at least two members")
+        policy = EnsemblePolicy([_policy_from(p, m, f"member {i}") for i, m in enumerate(members)])
+    else:
+        policy = _policy_from(p, data)
     policy.eval()
     _CACHE[key] = (policy, dict(data.get("meta", {})))
     return _CACHE[key]
+
+
+def _policy_from(p: Path, data, what: str = "") -> PolicyNet:
+    where = f"{p} ({what})" if what else str(p)
+    if not isinstance(data, dict) or "policy" not in data or "net" not in data:
+        raise ModelError(f"{where}: not an ir2swarm model (needs 'net' and 'policy'; a training checkpoint? "
+                         "use the models/ file or `ir2swarm train --export`)")
+    try:
+        policy = PolicyNet(net_config(data["net"]))
+        policy.load_state_dict(data["policy"])
+    except (RuntimeError, TypeError, ValueError, KeyError) as exc:
+        raise ModelError(f"{where}: weights do not match the network config ({exc})") from None
+    return policy
+
+
+def ensemble_models(paths: list[str | Path]) -> tuple[EnsemblePolicy, dict]:
+    """An ensemble of model files (`EnsemblePolicy`: the mean of their action distributions).
+    Members may differ in inputs and lineage, not in the observation they were trained on
+    (map_surplus on or off); an ensemble file cannot itself be a member."""
+    if len(paths) < 2:
+        raise ModelError("an ensemble needs at least two model files")
+    models = [load_model(p) for p in paths]
+    surplus = models[0][1].get("map_surplus", True)
+    for p, (net, meta) in zip(paths, models):
+        if isinstance(net, EnsemblePolicy):
+            raise ModelError(f"{p}: is an ensemble already; list its members instead")
+        if meta.get("map_surplus", True) != surplus:
+            raise ModelError(f"{p}: map_surplus differs from {paths[0]}'s (the ablation reads other inputs)")
+    members = []
+    for net, _ in models:  # copies: the cached member stays as loaded
+        copy = PolicyNet(net.cfg)
+        copy.load_state_dict(net.state_dict())
+        members.append(copy)
+    keep = ("stage", "episodes", "updates", "wall_s", "code_version", "out", "network")
+    meta = {"network": "ensemble", "map_surplus": surplus,
+            "ensemble_of": [dict({"file": str(p)}, **{k: m[k] for k in keep if k in m})
+                            for p, (_net, m) in zip(paths, models)]}
+    ens = EnsemblePolicy(members)
+    ens.eval()
+    return ens, meta
 
 
 def average_models(paths: list[str | Path]) -> tuple[PolicyNet, dict]:
@@ -80,6 +130,9 @@ def average_models(paths: list[str | Path]) -> tuple[PolicyNet, dict]:
     if len(paths) < 2:
         raise ModelError("averaging needs at least two model files")
     models = [load_model(p) for p in paths]
+    for p, (net, _meta) in zip(paths, models):
+        if isinstance(net, EnsemblePolicy):
+            raise ModelError(f"{p}: an ensemble cannot be weight-averaged")
     first_net, first_meta = models[0][0].cfg.to_dict(), models[0][1]
     for p, (net, meta) in zip(paths[1:], models[1:]):
         if net.cfg.to_dict() != first_net:
@@ -98,5 +151,5 @@ def average_models(paths: list[str | Path]) -> tuple[PolicyNet, dict]:
     return avg, meta
 
 
-__all__ = ["average_models", "GraphInput", "ModelError", "NetConfig", "PRESETS", "PolicyNet", "SlotCritic", "TwinCritic", "collate",
+__all__ = ["average_models", "ensemble_models", "EnsemblePolicy", "GraphInput", "ModelError", "NetConfig", "PRESETS", "PolicyNet", "SlotCritic", "TwinCritic", "collate",
            "default_model_path", "from_observation", "load_model", "masked_distribution", "net_config", "save_model"]

@@ -13,7 +13,7 @@ def add_parser(sub) -> None:
                        description="Train the IR2 policy: DAgger from a teacher planner, then discrete SAC, "
                                    "rollouts on Ray actors. Checkpoints land in the config's `out` folder.")
     p.add_argument("--config", type=existing_file,
-                   help="training YAML (configs/train-stage1.yaml, train-stage2.yaml); required unless --average")
+                   help="training YAML (configs/train-stage1.yaml, train-stage2.yaml); required unless --average or --ensemble")
     p.add_argument("--resume", action="store_true", help="continue OUT/checkpoint.pt (same curves, same streams)")
     p.add_argument("--workers", type=non_negative_int, default=None,
                    help="Ray rollout actors (default: the config's `workers`; 0 = in-process)")
@@ -29,6 +29,9 @@ def add_parser(sub) -> None:
     p.add_argument("--average", nargs="+", default=None, metavar="MODEL", type=existing_file,
                    help="only write the uniform weight average of these model files of one lineage (snapshots "
                         "of a run and the model it started from) to --export FILE, and exit")
+    p.add_argument("--ensemble", nargs="+", default=None, metavar="MODEL", type=existing_file,
+                   help="only write an ensemble of these model files (the mean of their action distributions; "
+                        "inputs and lineage may differ) to --export FILE, and exit")
     p.add_argument("--quiet", action="store_true", help="no live progress line")
     p.set_defaults(func=run)
 
@@ -37,10 +40,14 @@ def run(args: argparse.Namespace) -> int:
     from ir2swarm.config import ConfigError
     from ir2swarm.train.config import load_train_config
 
+    if args.average and args.ensemble:
+        raise ConfigError("train: --average and --ensemble are two ways to combine models; give one")
     if args.average:
         return average(args.average, args.export)
+    if args.ensemble:
+        return average(args.ensemble, args.export, ensemble=True)
     if not args.config:
-        raise ConfigError("train: --config is required (or --average MODEL... --export FILE)")
+        raise ConfigError("train: --config is required (or --average / --ensemble MODEL... --export FILE)")
     overrides = {}
     if args.workers is not None:
         overrides["workers"] = args.workers
@@ -63,22 +70,24 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
-def average(paths: list[str], path: str | None) -> int:
+def average(paths: list[str], path: str | None, ensemble: bool = False) -> int:
+    """--average (weight average) or --ensemble (output average) of model files -> --export FILE."""
     from ir2swarm.config import ConfigError
-    from ir2swarm.policy import ModelError, average_models, save_model
+    from ir2swarm.policy import ModelError, average_models, ensemble_models, save_model
 
+    flag = "--ensemble" if ensemble else "--average"
     if not path:
-        raise ConfigError("--average: say where the averaged model goes with --export FILE")
+        raise ConfigError(f"{flag}: say where the combined model goes with --export FILE")
     try:
-        policy, meta = average_models(paths)
+        policy, meta = (ensemble_models if ensemble else average_models)(paths)
     except ModelError as exc:
-        raise ConfigError(f"--average: {exc}") from None
-    meta["command"] = " ".join(["ir2swarm train --average", *map(str, paths), "--export", str(path)])
+        raise ConfigError(f"{flag}: {exc}") from None
+    meta["command"] = " ".join([f"ir2swarm train {flag}", *map(str, paths), "--export", str(path)])
     try:
         save_model(path, policy, meta)
     except OSError as exc:
         raise ConfigError(f"--export: cannot write {path} ({exc.strerror or exc})") from None
-    print(f"average of {len(paths)} models -> {path}")
+    print(f"{'ensemble' if ensemble else 'average'} of {len(paths)} models -> {path}")
     return 0
 
 

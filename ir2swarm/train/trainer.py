@@ -212,6 +212,8 @@ class Trainer:
     # -- weights -------------------------------------------------------------------------------
     def init_weights(self, path: str) -> None:
         data = torch.load(path, map_location="cpu", weights_only=False)
+        if isinstance(data, dict) and "ensemble" in data:
+            raise ConfigError(f"init_from: {path} is an ensemble (inference only); start from one of its members")
         if "policy" in data and "format" in data and "critic" not in data.get("sac", {}):
             policy, _ = load_model(path)
             self.policy.load_state_dict(widen_inputs(policy.state_dict(), self.policy.state_dict()))
