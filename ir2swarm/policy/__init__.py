@@ -3,8 +3,8 @@
 A model file (`torch.save` of a dict) holds `format`, `net` (the NetConfig as a dict), `policy`
 (the PolicyNet state dict) and `meta` (how it was trained: command, stage, episodes, updates,
 code version). An ensemble's file holds `ensemble` instead of `net` and `policy`: a list of
-{`net`, `policy`}, one per member (`ensemble_models`). Training checkpoints carry more (critics, optimisers, replay, RNG) and are written
-by `ir2swarm.train`; `export_model` strips one down to this.
+{`net`, `policy`}, one per member (`ensemble_models`). Training checkpoints carry more (critics,
+optimisers, replay, RNG) and are written by `ir2swarm.train`; `export_model` strips one down to this.
 """
 
 from __future__ import annotations
@@ -50,7 +50,7 @@ def save_model(path: str | Path, policy: PolicyNet | EnsemblePolicy, meta: dict 
     return path
 
 
-_CACHE: dict[tuple[str, float], tuple[PolicyNet, dict]] = {}
+_CACHE: dict[tuple[str, float], tuple[PolicyNet | EnsemblePolicy, dict]] = {}
 
 
 def load_model(path: str | Path | None = None) -> tuple[PolicyNet | EnsemblePolicy, dict]:
