@@ -33,7 +33,6 @@ from ir2swarm.graph import CombinedGraph
 from ir2swarm.observation import FEATURES, Observation, ObservationParams, nearest_sq_distance
 from ir2swarm.planners.base import Decision, RobotView, check_params
 from ir2swarm.planners.common import MOTION_DEFAULTS, GraphPlanner
-from ir2swarm.planners.ghost import ghost_way
 from ir2swarm.planners.pursuit import frontier_clusters, nearest_chain, reachable_nearest
 from ir2swarm.policy import GraphInput, collate, from_observation, load_model
 from ir2swarm.policy.batch import INPUT_FEATURES
@@ -99,12 +98,6 @@ DEFAULTS = {
     # on each). Tried and dropped: cycling the way again once every point was tried (no change),
     # heading for the way's far end when the teammate is past every point (corridor 93.3 / 3349).
     "handover_late_wait": 0,
-    # Where a handover looks for the teammate: "shared": along the way it shared when last heard
-    # (where it was, its heading, then its frontier clusters nearest first, in straight lines);
-    # "ghost": along a replay of its exploration on our map, from where it was heard and with the
-    # map it held then (`ghost_way`: a nearest-frontier explorer driving our graph and sensing our
-    # map), so the order and timing follow the walls and what it saw on the way (session 26).
-    "handover_way": "shared",
     # Spreading out (session 17): a robot within `spread_near` cells of a linked teammate with a
     # lower id lowers each slot's logit by spread * max(0, 1 - d / spread_radius), d the slot
     # node's distance to that teammate. Linked robots see one merged graph and the network,
@@ -146,8 +139,6 @@ class IR2Planner(GraphPlanner):
 
         if self.knobs["map_surplus"] not in ("model", "on", "off"):
             raise ConfigError(f"planner.map_surplus: expected model, on or off, got {self.knobs['map_surplus']!r}")
-        if self.knobs["handover_way"] not in ("shared", "ghost"):
-            raise ConfigError(f"planner.handover_way: expected shared or ghost, got {self.knobs['handover_way']!r}")
         if self.knobs["backtrack"] not in ("open", "once", "closed"):
             raise ConfigError(f"planner.backtrack: expected open, once or closed, got {self.knobs['backtrack']!r}")
         if not self.knobs["temperature"] > 0:
@@ -160,8 +151,6 @@ class IR2Planner(GraphPlanner):
         # teammate -> {step of its record, meeting points tried since, current point, wait until}
         self._handed: dict[int, dict] = {}
         self.handover_to: int | None = None  # the teammate this robot goes to meet (shared as intent["handover"])
-        # teammate -> our map at the last step it was linked to us (the map it held then): `handover_way`
-        self._mate_maps: dict[int, np.ndarray] = {}
 
     @property
     def policy(self):
@@ -264,9 +253,6 @@ class IR2Planner(GraphPlanner):
         or -1: off, utility left in the graph, nobody owed, or nowhere left to look."""
         if not self.knobs["handover"] or not obs.neighbor_mask[1:].any():
             return -1
-        if self.knobs["handover_way"] == "ghost" and view.connected:
-            snapshot = view.belief.grid.copy()  # linked robots hold one merged map
-            self._mate_maps.update((k, snapshot) for k in view.connected if k != self.robot_id)
         if (obs.features[:, FEATURES.index("utility")] > 0).any():
             return -1
         min_delta = self.obs_params.min_delta_cells(view.belief.grid.size)
@@ -289,12 +275,10 @@ class IR2Planner(GraphPlanner):
             s = self._handed.get(k)
             if s is None or s["step"] != rec.step:  # fresher news of k: plan afresh
                 s = self._handed[k] = {"step": rec.step, "tried": [], "point": None, "until": 0}
-            if "way" not in s:
-                s["way"] = self.expected_way(g, view, k, rec, speed)
             for _ in range(4):
                 if s["point"] is None:
                     s["point"], s["until"] = meeting_point(g, rec, view.step, s["tried"], near, speed, d_me,
-                                                           self.knobs["handover_late_wait"], s["way"])
+                                                                 self.knobs["handover_late_wait"])
                     if s["point"] is None:
                         break
                 node = reachable_nearest(g, d_me, s["point"])
@@ -323,16 +307,6 @@ class IR2Planner(GraphPlanner):
         nodes = obs.neighbor_indices[slots]
         cost = np.hypot(*(g.xy[nodes] - g.xy[cur]).T) + d_goal[nodes]
         return int(slots[int(np.argmin(cost))]) if np.isfinite(cost).any() else -1
-
-    def expected_way(self, g: CombinedGraph, view: RobotView, k: int, rec, speed: float):
-        """(points, cumulative length) of teammate k's way since its record for `handover_way`
-        "ghost"; None for the shared way (or when we never held k's map)."""
-        grid = self._mate_maps.get(k)
-        if self.knobs["handover_way"] != "ghost" or grid is None or rec.position is None:
-            return None
-        horizon = speed * (view.step - rec.step + GHOST_AHEAD)
-        return ghost_way(g, view.belief.grid, grid, rec.position, view.sensor_range or 80.0, horizon,
-                         heading=(rec.intent or {}).get("heading"))
 
     def act(self, view: RobotView, prep: Prepared | None, slot: int) -> Decision:
         if prep is None:
@@ -412,30 +386,25 @@ class IR2Planner(GraphPlanner):
         return self.route[0]
 
 
-GHOST_AHEAD = 200  # steps of a teammate's replayed way past now (`handover_way` "ghost")
 HANDOVER_WAIT = 10  # steps a robot waits at a meeting point past the teammate's expected arrival
 
 
 def meeting_point(g: CombinedGraph, rec, now: int, tried: list, near: float, speed: float, d_me: np.ndarray,
-                  late_wait: int = HANDOVER_WAIT, way=None):
+                  late_wait: int = HANDOVER_WAIT):
     """Where to meet teammate k (its record `rec`) to hand it our map, and the step to wait there
     until (HANDOVER_WAIT past both arrivals where we are there first, `late_wait` where k was due
     already): k is predicted to walk from where it was heard, by the goal it shared, through the
     frontier it shared (nearest first; it must see all of it to finish), at our own speed. The
     first point we reach before k, else the one where we both can be soonest. (None, 0) once every
-    point has been tried since this record. way: (points, cumulative length) of k's expected way
-    in place of the shared one (`handover_way` "ghost")."""
-    if way is not None:
-        chain, cum = list(way[0]), way[1]
-    else:
-        intent = rec.intent or {}
-        lead = [xy for xy in (rec.position, intent.get("heading")) if xy is not None]
-        if not lead:
-            return None, 0
-        front = np.asarray(intent.get("frontier") or [], float).reshape(-1, 2)
-        chain = [np.asarray(xy, float)[:2] for xy in lead]
-        chain += [front[i] for i in nearest_chain(chain[-1], front, len(front))]
-        cum = np.concatenate([[0.0], np.cumsum([np.hypot(*(b - a)) for a, b in zip(chain, chain[1:])])])
+    point has been tried since this record."""
+    intent = rec.intent or {}
+    lead = [xy for xy in (rec.position, intent.get("heading")) if xy is not None]
+    if not lead:
+        return None, 0
+    front = np.asarray(intent.get("frontier") or [], float).reshape(-1, 2)
+    chain = [np.asarray(xy, float)[:2] for xy in lead]
+    chain += [front[i] for i in nearest_chain(chain[-1], front, len(front))]
+    cum = np.concatenate([[0.0], np.cumsum([np.hypot(*(b - a)) for a, b in zip(chain, chain[1:])])])
     t_k = cum / speed - (now - rec.step)  # steps from now until k is there
     t_me = np.array([d_me[reachable_nearest(g, d_me, xy)] for xy in chain]) / speed
     fresh = np.array([not any(np.hypot(*(xy - np.asarray(t))) <= near for t in tried) for xy in chain])
