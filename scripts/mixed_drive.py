@@ -4,8 +4,7 @@ python scripts/mixed_drive.py PRESET SEED FIRST LAST [CHECKPOINT] > LOG. Per map
 S, steps, D. Drivers: teacher (pursuit everywhere), student (the policy everywhere), linked
 (pursuit while linked, the policy alone), alone (the policy while linked, pursuit alone)."""
 import json, sys
-import yaml
-from ir2swarm.config import Config, from_dict
+from ir2swarm.config import load_config
 from ir2swarm.eval.harness import episode_seed
 from ir2swarm.maps import generate
 from ir2swarm.policy import load_model
@@ -13,7 +12,7 @@ from ir2swarm.train.env import SwarmEnv
 
 preset, seed, first, last = sys.argv[1], int(sys.argv[2]), int(sys.argv[3]), int(sys.argv[4])
 policy, meta = load_model(sys.argv[5] if len(sys.argv) > 5 else None)
-cfg = from_dict(Config, yaml.safe_load(open(f"configs/paper-{preset}.yaml")))
+cfg = load_config(f"configs/paper-{preset}.yaml")
 DRIVERS = ("teacher", "student", "linked", "alone")
 
 
