@@ -110,6 +110,31 @@ def test_robots_leave_exploration_in_time_to_be_at_the_point_by_the_deadline():
     assert departures >= 6 and arrivals >= 6
 
 
+def test_replan_on_contact_agrees_anew_only_after_the_team_parted_and_met_again():
+    # a team that stays together has nothing to meet about: re-agreeing every step (as before
+    # session 27) held the proposer still every other step
+    cfg = tiny_config(max_steps=300, budget=40, replan_on_contact=True)
+    gt = tiny_map()
+    sim = Simulator(cfg.sim, cfg.comms)
+    info = sim.reset(gt, seed=1)
+    planners = [PreplannedPlanner(i, 3, gt.shape, cfg.planner, graph=cfg.graph) for i in range(3)]
+    groups = []  # robot 0's connected group as it decided, per step
+    while not (info.done or info.truncated):
+        exchange(planners, info)
+        vs = views(sim, info)
+        groups.append(set(vs[0].connected) | {0})
+        ds = [p.decide(v) for p, v in zip(planners, vs)]
+        info = sim.step([d.target for d in ds], [d.intent for d in ds])
+    assert info.done
+    proposals = [(step, deadline) for step, what, (_, members, _, deadline) in
+                 [e for e in planners[0].log if e[1] == "propose"] if members == (0, 1, 2)]
+    assert len(proposals) >= 2 and proposals[0][0] == 0
+    assert proposals[1][0] > 1  # not right after the first, with the whole team still together
+    for (s0, deadline), (s1, _) in zip(proposals, proposals[1:]):
+        if s1 < deadline:  # early, on contact: somebody was away in between
+            assert any(g != {0, 1, 2} for g in groups[s0 + 1:s1]), (s0, s1)
+
+
 def test_bounded_wait_ends_and_the_present_robots_agree_without_the_missing_one():
     max_wait = 3
     cfg = tiny_config(n_robots=3, max_wait=max_wait, budget=6)

@@ -83,7 +83,11 @@ DEFAULTS = {
     "return_feasible": True,  # explore only goals from which the point is reachable by the deadline
     "return_slack": 1,  # ... with this many more spare steps (edge counts from far nodes run short:
     # the dense local graph appears around the robot only once it is there)
-    "replan_on_contact": False,  # a complete meeting before the deadline also starts a new agreement
+    # a complete meeting before the deadline also starts a new agreement; only a meeting, i.e. once
+    # some member has been out of the proposer's group since the last agreement (a team that stays
+    # together re-agreed every step before session 27, its proposer standing still every other
+    # step: 14 times in 20 steps on corridor map 26 of seed 1000)
+    "replan_on_contact": False,
 }
 
 EXPLORE, MEET = "explore", "meet"
@@ -173,6 +177,7 @@ class PreplannedPlanner(NearestFrontierPlanner):
         self.phase = EXPLORE
         self.allocated: tuple[int, int] | None = None  # this robot's goal in the agreement (exempt from timing)
         self.fresh = False  # no goal chosen yet under the current agreement
+        self.parted = False  # some member was out of this robot's group since the agreement was adopted
         self.log: list[tuple[int, str, Any]] = []  # (step, event, detail), for tests and debugging
         self._last_move: tuple | None = None  # (position, target) of the previous decision
         self._fallback: tuple[int, int] | None = None  # frontier cell reached through a bridge
@@ -190,6 +195,7 @@ class PreplannedPlanner(NearestFrontierPlanner):
         self.goal = (int(mine[0][0]), int(mine[0][1])) if mine else None
         self.allocated = self.goal
         self.fresh = True
+        self.parted = False
         self.route = []
         self.log.append((step, "adopt", agreement_key(a)))
 
@@ -214,7 +220,7 @@ class PreplannedPlanner(NearestFrontierPlanner):
             return True
         if not expected <= present or len(present) < 2:
             return False  # (alone, a meeting shares nothing: renew at the timeout only)
-        if self.knobs["replan_on_contact"] or view.step >= a["deadline"]:
+        if (self.knobs["replan_on_contact"] and self.parted) or view.step >= a["deadline"]:
             return True
         # before the deadline only once everybody has given up exploring for this round
         key = agreement_key(a)
@@ -380,6 +386,8 @@ class PreplannedPlanner(NearestFrontierPlanner):
         if agreement_key(heard) > agreement_key(self.agreement):
             self.adopt(heard, view.step)
         group = sorted(view.connected)
+        if self.agreement is not None and not self.members(view) <= set(group) | {self.robot_id}:
+            self.parted = True
         proposer = all(self.robot_id < t for t in group)
         if proposer and (self.agreement is None or self.meeting_done(view, group)):
             self.adopt(self.propose(view, g, group), view.step)
