@@ -1,5 +1,5 @@
 # Diagnostic, not a paper preset: paper-hybrid with every map shared at once (proximity links of
-# unbounded range), to measure what the comms cost a planner (models/README.md, "Session 22").
+# unbounded range), to measure what the comms cost a planner (models/HISTORY.md, "Session 22").
 sim:
   n_robots: 4
   max_steps: 196

@@ -19,7 +19,8 @@ planners:
     # success on 16 generated corridor maps (eval seed 1000): T=70 44 %, 110 69 %, 150 75 %
     # (round trips through the maze outgrow the 196-step budget); T=150 with replan_on_contact
     # (a complete meeting before the deadline starts the next agreement) 100 %. On 30 maps of seed
-    # 1000 (session 19): T=100 63 %, 120 80 %, 150 96.7 %, 180 86.7 %; on eval seed 0 (100 maps)
-    # T=150 finishes 82 %: below the 95 % a fair baseline needs; see README
+    # 1000 (session 19): T=100 63 %, 120 80 %, 150 96.7 %, 180 86.7 %; again after session 27's
+    # replan_on_contact fix: 70 %, 90 %, 96.7 %, 73.3 %. Eval seeds 0 / 2 / 3 (100 maps each) at
+    # T=150 finish 94 / 84 / 85 %: below the 95 % a fair baseline needs; see README
     budget: 150
     replan_on_contact: true

@@ -1,7 +1,7 @@
 # Stage 2, policy improvement by branch rollouts (session 21): from the shipped model (2w), no
 # teacher. On each training map the student plays its greedy episode; 12 of its decisions by a
 # robot out of contact for 15+ steps (where its deficit against pursuit lies: the episodes with a
-# robot alone for 75+ steps, models/README.md "Session 20") are re-played from a copy of the
+# robot alone for 75+ steps, models/HISTORY.md "Session 20") are re-played from a copy of the
 # simulator with the next most likely slot, everyone greedy after, and labelled with the slot
 # whose episode was shorter by more than 10 cells of D (else the greedy slot); 6 other decisions
 # keep the greedy slot (anchors: the rest of the behaviour stays). A branch costs 3-5 s and the

@@ -1,7 +1,7 @@
 # Curriculum stage 2 for the 11-input model (session 8): difficult maps (corridor, hybrid, complex),
 # 4-6 robots, 384 steps, from stage 1's weights (configs/train-stage1-long.yaml). DAgger only: in
 # sessions 6-7 discrete SAC at lr 1e-5 for 54 episodes moved the policy without improving on its
-# warm start (models/README.md), so this budget goes to imitation on the harder maps.
+# warm start (models/HISTORY.md, "What limits the warm start"), so this budget goes to imitation on the harder maps.
 stage: 2
 network: small
 init_from: models/train/stage1g-long/checkpoint.pt

@@ -1,5 +1,5 @@
 # Curriculum stage 2, continued by DAgger under the fixed motion (session 10): until then a student
-# in a DAgger env drove whole graph edges (the hop split never applied; see models/README.md,
+# in a DAgger env drove whole graph edges (the hop split never applied; see models/HISTORY.md,
 # "Session 10"), so every earlier model learnt under motion its evaluation does not use. From the
 # shipped weights (stage 2g), eval-like episodes: 4 robots, 196 steps, hybrid and corridor (corridor
 # at the corridor preset's split_radius 70), students without idle stays.

@@ -39,7 +39,7 @@ Two team inputs (sessions 22, 23), computed only for a model that reads them (th
                 cohesion term (`cohesion_radius`) gives viewpoints, so a student of that teacher
                 reads what it weighs.
 Without the coordination features robots in contact see the same graph and herd (corridor success 30 %, connected
-0.68, models/README.md).
+0.68, models/HISTORY.md, "Session 8").
 Sources of the defaults: authors = marmotlab/IR2-Multi-Robot-RL-Exploration parameter.py.
 
 Which teammates to pass: the planner's view (`GraphPlanner.believed`), where a believed pose the

@@ -7,7 +7,7 @@ The shipped model drives greedily (with the ir2 planner's rules) on the first N_
 (`SwarmEnv`, teacher pursuit); every decision the network makes is compared with the slot pursuit
 would take in the same state. A herding state: a linked lower-id teammate within 15 cells. In
 herding states it also prints how far from that teammate the teacher's and the student's chosen
-nodes are. See models/README.md, "Session 17".
+nodes are. See models/HISTORY.md, "Session 17".
 """
 import sys
 

@@ -4,7 +4,7 @@ then behaviour cloning of the small network from scratch; prints training and he
     python scripts/bc_probe.py TEACHER N_TRAIN_EPISODES N_TEST_EPISODES UPDATES [N_FEATURES ...]
 
 N_FEATURES: networks reading the first n inputs (8: without the goal features, 11: all), each
-trained on the same episodes. Used in sessions 7 and 8 (models/README.md, "What limits the warm start").
+trained on the same episodes. Used in sessions 7 and 8 (models/HISTORY.md, "What limits the warm start").
 """
 import sys, time, json
 import numpy as np, torch

@@ -11,7 +11,7 @@ numbers (continuation m of both draws the same noise). Prints, over the decision
 episode succeeds: how many have a mean dD (alternative - greedy) beyond 2 SE, and how well the
 deterministic continuation's dD (a branch label's evidence) predicts the perturbed mean. ROWS.json
 keeps each decision's episodes, so runs over several map ranges can be pooled. See
-models/README.md, "Session 21".
+models/HISTORY.md, "Session 21".
 """
 import copy
 import dataclasses

@@ -6,7 +6,7 @@ On the first N_MAPS hybrid maps of a training stream (`configs/train-stage2-bran
 4242, never an eval seed), the model plays its greedy episode; 12 decisions of robots out of contact
 for 15+ steps are re-played with the next most likely slot, everyone greedy after (`bc.branch_*`,
 margin 0). Prints per map (success, D, relabelled, branches, seconds) and the spread of the
-alternative's D against the greedy episode's where both succeed. See models/README.md, "Session 21".
+alternative's D against the greedy episode's where both succeed. See models/HISTORY.md, "Session 21".
 """
 import dataclasses
 import sys

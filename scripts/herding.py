@@ -7,7 +7,7 @@ with the same simulator, planners and graph exchange as `run_episode`, and print
 and the herding share: robot-steps (from step 10, past the start block) in which a robot stands
 within 15 cells of a linked lower-id teammate. --same-turn: linked robots decide in id order and
 each reads the intent a lower id chose in this step, not the previous one (a diagnostic; the
-simulator and the runtime deliver intents with the next step). See models/README.md, "Session 16".
+simulator and the runtime deliver intents with the next step). See models/HISTORY.md, "Session 16".
 """
 import dataclasses
 import sys

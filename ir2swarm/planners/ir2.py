@@ -53,7 +53,7 @@ DEFAULTS = {
     # Whether a robot with no utility left in its graph may stay while a teammate it knows of is
     # owed map (the map-surplus feature > 0 somewhere: its map is behind by >= dM_min). Finished
     # robots of the session-11 model stood still while one teammate explored what they knew: most
-    # of its failures (models/README.md, "Session 11"). False closes the stay then and leaves the
+    # of its failures (models/HISTORY.md, "Session 11"). False closes the stay then and leaves the
     # move to the policy (the surplus feature marks the way). Inert without the surplus feature.
     # Shipped model, 100 maps of eval seed 0 (S % / D): hybrid True 99 / 1225, False 97 / 1243;
     # corridor True 93 / 3299, False 96 / 3312: the moves it forces rarely reach the teammate in
