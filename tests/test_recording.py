@@ -2,6 +2,7 @@
 
 import logging
 import os
+import signal
 import socket
 import subprocess
 import sys
@@ -233,8 +234,10 @@ def test_live_sink_streams_to_a_viewer_server_and_the_file(tmp_path, caplog):
     from ir2swarm.recording import _rerun_cli
 
     port = _free_port()
+    # own process group: the `rerun` entry point is a Python wrapper that runs the viewer binary
+    # as its child, and terminating the wrapper alone left that child serving (seen after CI runs)
     server = subprocess.Popen([_rerun_cli(), "--serve-grpc", "--bind", "127.0.0.1", "--port", str(port)],
-                              stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+                              stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
     try:
         deadline = time.monotonic() + 30
         while True:
@@ -254,11 +257,21 @@ def test_live_sink_streams_to_a_viewer_server_and_the_file(tmp_path, caplog):
             rec.close()
         assert not caplog.messages  # no failed flush: the live sink was connected
     finally:
-        server.terminate()
+        os.killpg(server.pid, signal.SIGTERM)
         try:
             server.wait(10)
         except subprocess.TimeoutExpired:
-            server.kill()
+            os.killpg(server.pid, signal.SIGKILL)
             server.wait(10)
+    # the whole server is gone, the binary too: nothing listens on its port any more
+    deadline = time.monotonic() + 10
+    while True:
+        with socket.socket() as s:
+            if s.connect_ex(("127.0.0.1", port)) != 0:
+                break
+        if time.monotonic() > deadline:
+            os.killpg(server.pid, signal.SIGKILL)
+            pytest.fail("the viewer server still listens after it was stopped")
+        time.sleep(0.1)
     verify_recording(tmp_path / "world.rrd")
     assert len(_rows_by_entity(tmp_path / "world.rrd")["/logs/world"]) == 5
