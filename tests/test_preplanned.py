@@ -27,8 +27,9 @@ def tiny_map(seed=3):
     return generate("hybrid", seed, width=200, height=200)
 
 
-def run(gt, cfg, seed, steps=None):
-    """run_episode's loop, keeping the planners (and every robot's view) for inspection."""
+def run(gt, cfg, seed, steps=None, groups=None):
+    """run_episode's loop, keeping the planners (and every robot's view) for inspection; `groups`,
+    a list, gets robot 0's connected group (itself included) as it decided, per step."""
     sim = Simulator(cfg.sim, cfg.comms)
     info = sim.reset(gt, seed=seed)
     n = len(sim.robots)
@@ -37,7 +38,10 @@ def run(gt, cfg, seed, steps=None):
     trace = []  # per step, per robot: (position when deciding, agreement and phase after deciding)
     while not (info.done or info.truncated) and (steps is None or info.step < steps):
         exchange(planners, info)
-        ds = [p.decide(v) for p, v in zip(planners, views(sim, info))]
+        vs = views(sim, info)
+        if groups is not None:
+            groups.append(set(vs[0].connected) | {0})
+        ds = [p.decide(v) for p, v in zip(planners, vs)]
         trace.append([(tuple(int(c) for c in r.position), p.agreement, p.phase) for r, p in zip(sim.robots, planners)])
         info = sim.step([d.target for d in ds], [d.intent for d in ds])
     return info, planners, trace
@@ -114,17 +118,8 @@ def test_replan_on_contact_agrees_anew_only_after_the_team_parted_and_met_again(
     # a team that stays together has nothing to meet about: re-agreeing every step (as before
     # session 27) held the proposer still every other step
     cfg = tiny_config(max_steps=300, budget=40, replan_on_contact=True)
-    gt = tiny_map()
-    sim = Simulator(cfg.sim, cfg.comms)
-    info = sim.reset(gt, seed=1)
-    planners = [PreplannedPlanner(i, 3, gt.shape, cfg.planner, graph=cfg.graph) for i in range(3)]
-    groups = []  # robot 0's connected group as it decided, per step
-    while not (info.done or info.truncated):
-        exchange(planners, info)
-        vs = views(sim, info)
-        groups.append(set(vs[0].connected) | {0})
-        ds = [p.decide(v) for p, v in zip(planners, vs)]
-        info = sim.step([d.target for d in ds], [d.intent for d in ds])
+    groups: list[set] = []
+    info, planners, _ = run(tiny_map(), cfg, seed=1, groups=groups)
     assert info.done
     proposals = [(step, deadline) for step, what, (_, members, _, deadline) in
                  [e for e in planners[0].log if e[1] == "propose"] if members == (0, 1, 2)]

@@ -223,6 +223,11 @@ def test_a_killed_process_still_merges(tmp_path):
     assert len(rows["/metrics/explored/1"]) > 5
 
 
+def _listening(port: int) -> bool:
+    with socket.socket() as s:
+        return s.connect_ex(("127.0.0.1", port)) == 0
+
+
 def _free_port() -> int:
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
@@ -242,9 +247,8 @@ def test_live_sink_streams_to_a_viewer_server_and_the_file(tmp_path, caplog):
         deadline = time.monotonic() + 30
         while True:
             assert server.poll() is None, "the gRPC server exited"
-            with socket.socket() as s:
-                if s.connect_ex(("127.0.0.1", port)) == 0:
-                    break
+            if _listening(port):
+                break
             assert time.monotonic() < deadline, "the gRPC server did not listen within 30 s"
             time.sleep(0.1)
         with caplog.at_level(logging.WARNING, logger="ir2swarm.recording"):
@@ -265,10 +269,7 @@ def test_live_sink_streams_to_a_viewer_server_and_the_file(tmp_path, caplog):
             server.wait(10)
     # the whole server is gone, the binary too: nothing listens on its port any more
     deadline = time.monotonic() + 10
-    while True:
-        with socket.socket() as s:
-            if s.connect_ex(("127.0.0.1", port)) != 0:
-                break
+    while _listening(port):
         if time.monotonic() > deadline:
             os.killpg(server.pid, signal.SIGKILL)
             pytest.fail("the viewer server still listens after it was stopped")
