@@ -193,6 +193,36 @@ def test_stale_agreements_are_ignored_and_newer_ones_adopted():
     assert p.agreement["epoch"] == 4 and d.intent["agreement"]["epoch"] == 4
 
 
+@pytest.mark.parametrize("heard_by", [(), (1,), (1, 2)])
+def test_a_proposal_nobody_heard_is_taken_back(heard_by):
+    # robot 0 proposes at a contact with robots 1 and 2 that may end with that step's moves: the
+    # robots linked to it after them heard it. Nobody did: robot 0 keeps epoch 3 (and meets them
+    # at its point). Somebody did: it stands, and the other member adopts it when it hears of it
+    cfg = tiny_config(n_robots=3)
+    gt = tiny_map()
+    sim = Simulator(cfg.sim, cfg.comms)
+    info = sim.reset(gt, seed=1)
+    p = PreplannedPlanner(0, 3, gt.shape, {}, graph=cfg.graph)
+    old = agreement(3, members=(0, 1, 2), deadline=0, point=tuple(int(c) for c in sim.robots[1].position))
+    p.agreement, p.phase = dict(old), "meet"
+    waiting = {t: TeammateRecord(sim.robots[t].position, 0, 0, {"agreement": old, "phase": "meet"}) for t in (1, 2)}
+
+    def decide(connected):
+        view = views(sim, info)[0]
+        view.connected, view.teammates = list(connected), dict(waiting)
+        return p.decide(view)
+
+    d = decide([1, 2])
+    key = agreement_key(p.agreement)
+    assert key == (4, 3, 0) and d.target is None  # proposed, holding still to be heard
+    d = decide(heard_by)
+    if heard_by:
+        assert agreement_key(p.agreement) == key and not [e for e in p.log if e[1] == "unheard"]
+    else:
+        assert p.agreement == old and p.phase == "meet" and d.intent["agreement"]["epoch"] == 3
+        assert [e[2] for e in p.log if e[1] == "unheard"] == [key]
+
+
 # -- the rendezvous choice ------------------------------------------------------------------------
 def graph(n, edges):
     r, c, w = zip(*edges)

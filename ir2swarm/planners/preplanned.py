@@ -14,6 +14,10 @@ out of the proposer's range):
   group, still in range, hears it); everybody else adopts it. Agreements are totally ordered by
   (epoch, number of members, -proposer): a robot adopts any agreement above its own and ignores
   older ones (stale second-hand intents). The first one is made at step 0, all robots together.
+- heard, or taken back: a proposal reaches the robots still linked after that step's moves. If
+  none was, the proposer takes it back at its next decision and keeps the agreement before it
+  (nobody else knows of it). If some were, it stands, and its other members adopt it when they
+  hear of it second hand.
 - members: the robots of the connected group that made it.
 - goals: the proposer allocates a frontier to every member, in id order, with `nearest`'s
   utility-per-cost score and claim discount (Bramblett et al. allocate frontier regions at the
@@ -182,6 +186,9 @@ class PreplannedPlanner(NearestFrontierPlanner):
         self._last_move: tuple | None = None  # (position, target) of the previous decision
         self._fallback: tuple[int, int] | None = None  # frontier cell reached through a bridge
         self._point_bridged = -1  # step of the last bridge toward the agreed point
+        # (key, members, state before) of the proposal made at the previous decision: checked once
+        # for whether anybody heard it (see unheard_proposal)
+        self._proposed: tuple | None = None
 
     # -- agreements --------------------------------------------------------------------------------
     def steps_along(self, g, pred: np.ndarray, source: int) -> np.ndarray:
@@ -382,6 +389,7 @@ class PreplannedPlanner(NearestFrontierPlanner):
         g = self.refresh(view)
         if len(g) == 0:
             return Decision(None, self._intent())
+        self.unheard_proposal(view)
         heard = newest_agreement(self.agreement, view.teammates)
         if agreement_key(heard) > agreement_key(self.agreement):
             self.adopt(heard, view.step)
@@ -390,7 +398,9 @@ class PreplannedPlanner(NearestFrontierPlanner):
             self.parted = True
         proposer = all(self.robot_id < t for t in group)
         if proposer and (self.agreement is None or self.meeting_done(view, group)):
+            before = self.state()
             self.adopt(self.propose(view, g, group), view.step)
+            self._proposed = (agreement_key(self.agreement), set(group), before)
             if group:
                 # hold still for one step so the group, still in range, hears the proposal
                 return Decision(None, self._intent())
@@ -426,6 +436,38 @@ class PreplannedPlanner(NearestFrontierPlanner):
         if rv < 0 or (rv == cur and np.hypot(*(g.xy[rv] - view.position)) < 1):
             return Decision(None, self._intent())
         return Decision(self.step_toward(g, pred, cur, rv, view.position), self._intent())
+
+    def state(self) -> dict:
+        return {"agreement": self.agreement, "phase": self.phase, "goal": self.goal, "allocated": self.allocated,
+                "fresh": self.fresh, "parted": self.parted, "route": list(self.route)}
+
+    def unheard_proposal(self, view: RobotView) -> None:
+        """Take back the previous decision's proposal if nobody heard it.
+
+        A proposal reaches the robots linked to the proposer after that step's moves (first or
+        second hand), i.e. `view.connected` now. Links through walls come and go: a contact of
+        one step (say, robots heading for the agreed point glimpsing each other) let the proposer
+        set off on a new round that nobody else knew of, while they waited for it at the old
+        point until the timeout (12 of the 16 corridor failures of eval seed 2 in session 28).
+        Taken back, the proposer keeps the old agreement and meets them there. When some heard
+        it, it stands: they follow it, and the others adopt it when they hear of it. (Taking that
+        case back too, with the retraction passed on, finished fewer corridor episodes: 90 % on
+        60 maps of seed 1000 and on 100 of eval seed 2, against 95 % and 92 %. Flickering links
+        mostly bring the missing member the proposal within a few steps.)"""
+        if self._proposed is None:
+            return
+        key, members, before = self._proposed
+        self._proposed = None
+        if agreement_key(self.agreement) != key or len(members) == 0:
+            return
+        heard = set(view.connected) | {t for t, rec in view.teammates.items()
+                                       if agreement_key((rec.intent or {}).get("agreement")) >= key}
+        if heard:  # (a robot that joined after the proposal heard it too, and follows it now)
+            return
+        for name, value in before.items():
+            setattr(self, name, value)
+        self.parted = True  # (the members were away: the next complete contact is a meeting)
+        self.log.append((view.step, "unheard", key))
 
     def depart(self, step: int, why: str, hops: float) -> None:
         self.phase = MEET
