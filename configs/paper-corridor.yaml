@@ -21,6 +21,8 @@ planners:
     # (a complete meeting before the deadline starts the next agreement) 100 %. On 30 maps of seed
     # 1000 (session 19): T=100 63 %, 120 80 %, 150 96.7 %, 180 86.7 %; again after session 27's
     # replan_on_contact fix: 70 %, 90 %, 96.7 %, 73.3 %. Eval seeds 0 / 2 / 3 (100 maps each) at
-    # T=150 finish 94 / 84 / 85 %: below the 95 % a fair baseline needs; see README
+    # T=150 finished 94 / 84 / 85 %; with session 28's take-back of proposals nobody heard,
+    # 94 / 92 / 90 %, and seeds 4 / 5 84 / 87 % (89.4 % over 500 maps): below the 95 % a fair
+    # baseline needs; see README
     budget: 150
     replan_on_contact: true

@@ -448,7 +448,7 @@ class PreplannedPlanner(NearestFrontierPlanner):
         second hand), i.e. `view.connected` now. Links through walls come and go: a contact of
         one step (say, robots heading for the agreed point glimpsing each other) let the proposer
         set off on a new round that nobody else knew of, while they waited for it at the old
-        point until the timeout (12 of the 16 corridor failures of eval seed 2 in session 28).
+        point until the timeout (in 10 of the 16 corridor failures of eval seed 2, session 28).
         Taken back, the proposer keeps the old agreement and meets them there. When some heard
         it, it stands: they follow it, and the others adopt it when they hear of it. (Taking that
         case back too, with the retraction passed on, finished fewer corridor episodes: 90 % on
