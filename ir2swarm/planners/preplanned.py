@@ -186,8 +186,8 @@ class PreplannedPlanner(NearestFrontierPlanner):
         self._last_move: tuple | None = None  # (position, target) of the previous decision
         self._fallback: tuple[int, int] | None = None  # frontier cell reached through a bridge
         self._point_bridged = -1  # step of the last bridge toward the agreed point
-        # (key, members, state before) of the proposal made at the previous decision: checked once
-        # for whether anybody heard it (see unheard_proposal)
+        # (key, state before) of a proposal made to a group at the previous decision: checked
+        # once for whether anybody heard it (see unheard_proposal)
         self._proposed: tuple | None = None
 
     # -- agreements --------------------------------------------------------------------------------
@@ -400,8 +400,8 @@ class PreplannedPlanner(NearestFrontierPlanner):
         if proposer and (self.agreement is None or self.meeting_done(view, group)):
             before = self.state()
             self.adopt(self.propose(view, g, group), view.step)
-            self._proposed = (agreement_key(self.agreement), set(group), before)
             if group:
+                self._proposed = (agreement_key(self.agreement), before)
                 # hold still for one step so the group, still in range, hears the proposal
                 return Decision(None, self._intent())
             g = self.graph.combined
@@ -456,9 +456,9 @@ class PreplannedPlanner(NearestFrontierPlanner):
         mostly bring the missing member the proposal within a few steps.)"""
         if self._proposed is None:
             return
-        key, members, before = self._proposed
+        key, before = self._proposed
         self._proposed = None
-        if agreement_key(self.agreement) != key or len(members) == 0:
+        if agreement_key(self.agreement) != key:
             return
         heard = set(view.connected) | {t for t, rec in view.teammates.items()
                                        if agreement_key((rec.intent or {}).get("agreement")) >= key}
