@@ -1,4 +1,4 @@
-"""Lone-robot trace (session 27). Usage: python scripts/lone_trace.py PRESET PLANNER SEED INDEX [EVERY]
+"""Lone-robot trace (session 27). Usage: python scripts/lone_trace.py PRESET (a paper preset name or a YAML file) PLANNER SEED INDEX [EVERY]
 Per step (every EVERY steps): the link components, each robot's own explored % (merged belief),
 its sensed-itself %, position and distance to the nearest teammate; for spotting a robot that
 leaves the team and never comes back."""
@@ -11,7 +11,7 @@ from ir2swarm.maps import generate
 
 preset, planner, seed, index = sys.argv[1], sys.argv[2], int(sys.argv[3]), int(sys.argv[4])
 every = int(sys.argv[5]) if len(sys.argv) > 5 else 5
-cfg = load_config(f"configs/paper-{preset}.yaml")
+cfg = load_config(preset if preset.endswith(".yaml") else f"configs/paper-{preset}.yaml")
 es = episode_seed(seed, index)
 gt = generate(cfg.eval.kind, es)
 

@@ -12,7 +12,7 @@ from ir2swarm.maps import generate
 
 preset, seed, index = sys.argv[1], int(sys.argv[2]), int(sys.argv[3])
 every = int(sys.argv[4]) if len(sys.argv) > 4 else 10
-cfg = load_config(f"configs/paper-{preset}.yaml")
+cfg = load_config(preset if preset.endswith(".yaml") else f"configs/paper-{preset}.yaml")
 es = episode_seed(seed, index)
 gt = generate(cfg.eval.kind, es)
 planners = []

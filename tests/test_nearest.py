@@ -251,6 +251,72 @@ def test_ir2_handover_takes_a_finished_robot_to_meet_an_owed_teammate_and_waits_
         assert q._handed[1]["point"] == (200, 13) and q._handed[1]["until"] == 60 + 5 + late_wait
 
 
+def test_search_posts_cut_the_free_space_the_same_way_for_everybody():
+    from ir2swarm.planners.common import search_posts
+
+    free = np.zeros((100, 300), bool)
+    free[10:40, 10:90] = free[60:90, 200:290] = free[20:80, 120:170] = True  # three rooms
+    posts = search_posts(free, 3)
+    assert posts.shape == (3, 2) and free[posts[:, 1], posts[:, 0]].all()
+    assert [int(np.digitize(x, [100, 190])) for x in posts[:, 0]] == [0, 1, 2]  # one per room, by x
+    assert np.array_equal(search_posts(free.copy(), 3), posts)
+    assert len(search_posts(free, 1)) == 1
+    with pytest.raises(ValueError):
+        search_posts(np.zeros((10, 10), bool), 2)
+
+
+@pytest.mark.parametrize("post_age", [0, 40])
+def test_ir2_handover_waits_at_its_own_post_for_a_teammate_with_stale_news(post_age):
+    """`handover_post_age`: finished robots out of contact with each other plan on the same stale
+    record of k, so they would all walk to the same points of its predicted way; with posts each
+    robot but k waits at the centre of its own region of the map, by id, until news of k."""
+    from ir2swarm.sim import TeammateRecord
+
+    b = corridor_belief(known_to=399)
+    b.observe(np.arange(9, 18), np.full(9, 399), np.ones(9, bool))  # nothing left to explore
+    # k (robot 1) heard at step 5 at x=390, it shared frontier at x=200
+    intent = {"heading": None, "frontier": [[200, 13]]}
+    points = {}
+    for me in (0, 2):
+        p = make_planner("ir2", me, 3, b.shape, {"checkpoint": "unused", "map_surplus": "off",
+                                                  "handover_post_age": post_age})
+        prep = p.prepare(RobotView(me, 3, 60, np.array([160, 13]), b, {1: TeammateRecord(np.array([390, 13]), 5, 0, intent)},
+                                   [], distance=600.0))
+        points[me] = p._handed[1]["point"]
+        assert prep.handover_slot > 0  # on its way
+    if post_age:  # the corridor cut in two: robot 0 takes the west half, robot 2 the east half
+        assert points[0][0] < 200 < points[2][0]
+        # there, it waits handover_post_wait steps, then walks k's way after all (k may be stuck)
+        post, until = p._handed[1]["point"], p._handed[1]["until"]
+        for step, waits in ((until - 1, True), (until, False)):
+            prep = p.prepare(RobotView(2, 3, step, np.array(post), b, {1: TeammateRecord(np.array([390, 13]), 5, 0, intent)},
+                                       [], distance=10.0 * step))
+            assert (prep.handover_slot == 0) == waits
+        assert p._handed[1]["point"] in ((390, 13), (200, 13))  # a point of k's way
+    else:
+        assert points[0] == points[2] == (200, 13)  # both the nearest point of k's way
+    # linked to robot 0, which goes for k: robot 2 stays where k may come back, unless k's news is
+    # stale (then it takes its own post)
+    p = make_planner("ir2", 2, 3, b.shape, {"checkpoint": "unused", "map_surplus": "off", "handover_post_age": post_age})
+    chaser = TeammateRecord(np.array([150, 13]), 60, b.free_cells, {"heading": None, "handover": 1})
+    prep = p.prepare(RobotView(2, 3, 60, np.array([160, 13]), b,
+                               {0: chaser, 1: TeammateRecord(np.array([390, 13]), 5, 0, intent)}, [0], distance=600.0))
+    assert (prep.handover_slot > 0) == bool(post_age)
+    # only a robot whose map is complete waits at a post for good: one with frontier left (that its
+    # graph cannot reach) keeps walking k's way, or two waiting robots could never meet
+    open_end = corridor_belief(known_to=380)
+    assert open_end.frontier.any()
+    for belief, expect in ((b, bool(post_age)), (open_end, False)):
+        v = RobotView(2, 3, 60, np.array([160, 13]), belief, {1: TeammateRecord(np.array([390, 13]), 5, 0, intent)}, [])
+        p.believed = dict(v.teammates)
+        assert p.stale(v, 1) == expect
+    # fresh news (heard within post_age steps): k's predicted way as before
+    p = make_planner("ir2", 2, 3, b.shape, {"checkpoint": "unused", "map_surplus": "off", "handover_post_age": 40})
+    p.prepare(RobotView(2, 3, 30, np.array([160, 13]), b, {1: TeammateRecord(np.array([390, 13]), 5, 0, intent)},
+                        [], distance=300.0))
+    assert p._handed[1]["point"] == (200, 13)
+
+
 @pytest.mark.parametrize("bridge", [True, False])
 def test_ir2_handover_grows_a_way_to_a_meeting_point_its_graph_does_not_reach(bridge):
     """`handover_bridge`: the meeting point (the frontier k shared, x=390) lies beyond our graph (it

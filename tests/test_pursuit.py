@@ -230,6 +230,35 @@ def test_with_a_complete_map_it_waits_for_a_teammate_where_it_will_come():
     assert p.mode == AMBUSH and d.target is None
 
 
+@pytest.mark.parametrize("post_age", [0, 40])
+def test_with_a_complete_map_and_stale_news_it_waits_at_its_own_search_post(post_age):
+    """`ambush_post_age` (off in the baseline): finished robots all plan on the same stale record,
+    so they ambush at the same point of its plan; with posts each robot but k waits at the centre
+    of its own region of the map, by id."""
+    gt = corridor()
+    sim = Simulator(SimConfig(n_robots=1, sensor_range=200), CommsConfig(model="proximity", range=1.0))
+    sim.reset(gt, seed=0)
+    for x in range(5, 160, 20):
+        sim.set_position(0, (x, 10))
+        sim.sense(0)
+    sim.set_position(0, (80, 10))
+    sim.sense(0)
+    b = sim.robots[0].belief
+    assert not b.frontier.any()
+    k = record((10, 10), 10, 500, route=[[10, 10], [20, 10]], planned=10, speed=10.0, mode=EXPLORE,
+               tour=[[60, 10]], frontier=[[100, 10]])
+    points = {}
+    for me in (0, 2):
+        p = PursuitPlanner(me, 3, gt.shape, {"ambush_post_age": post_age}, graph=dict(GRAPH))
+        p.decide(RobotView(me, 3, 100, np.array([80, 10]), b, {1: k}, [], distance=900.0))
+        assert p.mode == AMBUSH and p.pursuit["k"] == 1
+        points[me] = p.pursuit["point"]
+    if post_age:
+        assert points[0][0] < gt.shape[1] / 2 < points[2][0]  # west half, east half
+    else:
+        assert np.array_equal(points[0], points[2])
+
+
 def test_cohesion_scores_down_viewpoints_far_from_every_teammate_and_is_off_by_default():
     """`cohesion_radius`: a viewpoint farther than the radius from every teammate (a linked one where
     it is, an absent one where it is predicted, only while its news is fresh) scores

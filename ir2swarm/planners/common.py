@@ -289,3 +289,34 @@ def string_pull(free: np.ndarray, path: np.ndarray, max_len: float) -> np.ndarra
         out.append(nxt)
         i = nxt
     return path[out]
+
+
+def search_posts(free: np.ndarray, parts: int, stride: int = 8, iterations: int = 10) -> np.ndarray:
+    """[parts, 2] free cells (x, y), one per region of a k-means cut of the free space into
+    `parts`, ordered by x then y: robots that hold the same map compute the same posts without
+    talking. Free cells are sampled on a `stride` grid; the centres start farthest-first (from the
+    sample farthest from the mean), and each post is the sample nearest its region's centre."""
+    ys, xs = np.nonzero(free[::stride, ::stride])
+    pts = np.stack([xs, ys], axis=1).astype(float) * stride
+    if len(pts) == 0:
+        raise ValueError("search_posts: the map has no free cell")
+    parts = max(1, min(parts, len(pts)))
+    centres = [pts[int(np.argmax(((pts - pts.mean(0)) ** 2).sum(1)))]]
+    while len(centres) < parts:
+        gap = ((pts[:, None] - np.asarray(centres)[None]) ** 2).sum(-1).min(1)
+        centres.append(pts[int(np.argmax(gap))])
+    c = np.asarray(centres)
+    for _ in range(iterations):
+        label = ((pts[:, None] - c[None]) ** 2).sum(-1).argmin(1)
+        c = np.stack([pts[label == i].mean(0) if (label == i).any() else c[i] for i in range(parts)])
+    posts = pts[((pts[None] - c[:, None]) ** 2).sum(-1).argmin(1)].astype(int)
+    return posts[np.lexsort((posts[:, 1], posts[:, 0]))]
+
+
+def search_post(free: np.ndarray, n_robots: int, robot_id: int, lost: int) -> tuple[int, int]:
+    """Where robot `robot_id` waits for teammate `lost`, whose news is stale: the post of its own
+    region (`search_posts`, one region per robot but `lost`, by id)."""
+    others = [i for i in range(n_robots) if i != lost]
+    posts = search_posts(free, len(others))
+    x, y = posts[others.index(robot_id) % len(posts)]
+    return int(x), int(y)

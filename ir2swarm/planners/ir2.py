@@ -32,7 +32,7 @@ from ir2swarm.belief import FREE
 from ir2swarm.graph import CombinedGraph
 from ir2swarm.observation import FEATURES, Observation, ObservationParams, nearest_sq_distance
 from ir2swarm.planners.base import Decision, RobotView, check_params
-from ir2swarm.planners.common import MOTION_DEFAULTS, GraphPlanner
+from ir2swarm.planners.common import MOTION_DEFAULTS, GraphPlanner, search_post
 from ir2swarm.planners.pursuit import frontier_clusters, nearest_chain, reachable_nearest
 from ir2swarm.policy import GraphInput, collate, from_observation, load_model
 from ir2swarm.policy.batch import INPUT_FEATURES
@@ -98,6 +98,18 @@ DEFAULTS = {
     # on each). Tried and dropped: cycling the way again once every point was tried (no change),
     # heading for the way's far end when the teammate is past every point (corridor 93.3 / 3349).
     "handover_late_wait": 0,
+    # Search posts for a teammate whose news is older than this many steps (0 = off). Its way,
+    # predicted from stale news, is mostly wrong (the lone robot re-explores what the team holds,
+    # unpredictably), and finished robots out of contact with each other all plan on the same
+    # record, so they searched the same wrong part of the map (hybrid map 32 of eval seed 2: three
+    # of them in the south-east for 60 steps while the lone one explored the north-west). Instead
+    # the known free space is cut into n - 1 regions (`search_posts`: the same on every finished
+    # robot's complete map), and each robot but k waits at the centre of its own one, by id,
+    # for `handover_post_wait` steps (the lone robot, exploring, comes within range of one), then
+    # walks k's way as before (a lone robot stuck pacing with frontier left never comes: hybrid
+    # map 8 of eval seed 0, found at step 118 by a robot walking its way, never from the posts).
+    "handover_post_age": 0,
+    "handover_post_wait": 30,
     # Spreading out (session 17): a robot within `spread_near` cells of a linked teammate with a
     # lower id lowers each slot's logit by spread * max(0, 1 - d / spread_radius), d the slot
     # node's distance to that teammate. Linked robots see one merged graph and the network,
@@ -259,9 +271,10 @@ class IR2Planner(GraphPlanner):
         self.handover_to = None
         owed = [k for k in sorted(self.believed) if k not in view.connected
                 and view.belief.free_cells - self.believed[k].explored_cells >= min_delta
-                # a linked teammate with a lower id goes for k already: stay where k may come back to us
-                and not any((view.teammates[r].intent or {}).get("handover") == k
-                            for r in view.connected if r < self.robot_id)]
+                # a linked teammate with a lower id goes for k already: stay where k may come back to
+                # us (unless k's news is stale: then each robot takes its own post)
+                and (self.stale(view, k) or not any((view.teammates[r].intent or {}).get("handover") == k
+                                                    for r in view.connected if r < self.robot_id))]
         if not owed:
             return -1
         cur = int(obs.current_index)
@@ -276,6 +289,11 @@ class IR2Planner(GraphPlanner):
             if s is None or s["step"] != rec.step:  # fresher news of k: plan afresh
                 s = self._handed[k] = {"step": rec.step, "tried": [], "point": None, "until": 0}
             for _ in range(4):
+                if s["point"] is None and self.stale(view, k) and not s.get("posted"):  # wait at our post
+                    post = search_post(view.belief.grid == FREE, view.n_robots, self.robot_id, k)
+                    trip = d_me[reachable_nearest(g, d_me, post)] / speed
+                    trip = trip if np.isfinite(trip) else 0.0
+                    s["point"], s["until"], s["posted"] = post, view.step + int(trip) + self.knobs["handover_post_wait"], True
                 if s["point"] is None:
                     s["point"], s["until"] = meeting_point(g, rec, view.step, s["tried"], near, speed, d_me,
                                                                  self.knobs["handover_late_wait"])
@@ -307,6 +325,13 @@ class IR2Planner(GraphPlanner):
         nodes = obs.neighbor_indices[slots]
         cost = np.hypot(*(g.xy[nodes] - g.xy[cur]).T) + d_goal[nodes]
         return int(slots[int(np.argmin(cost))]) if np.isfinite(cost).any() else -1
+
+    def stale(self, view: RobotView, k: int) -> bool:
+        """Whether the news of teammate k is too old to predict its way (`handover_post_age`), and
+        this robot's map is complete, so it may wait at a post (one with frontier it cannot reach
+        keeps walking k's way, as pursuit's ambush does, so two waiting robots always meet)."""
+        return (0 < self.knobs["handover_post_age"] < view.step - self.believed[k].step
+                and not view.belief.frontier.any())
 
     def act(self, view: RobotView, prep: Prepared | None, slot: int) -> Decision:
         if prep is None:

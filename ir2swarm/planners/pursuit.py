@@ -55,9 +55,10 @@ import numpy as np
 from scipy.sparse.csgraph import dijkstra
 
 from ir2swarm.allocation import greedy_assign  # noqa: F401  (pursuit's allocation step; tests import it here)
+from ir2swarm.belief import FREE
 from ir2swarm.observation import cohesion_factor
 from ir2swarm.planners.base import Decision, RobotView, check_params
-from ir2swarm.planners.common import MOTION_DEFAULTS, GraphPlanner, split_route
+from ir2swarm.planners.common import MOTION_DEFAULTS, GraphPlanner, search_post, split_route
 from ir2swarm.sim import TeammateRecord
 
 DEFAULTS = {
@@ -100,6 +101,11 @@ DEFAULTS = {
     "ambush_pace": 0.7,  # with nothing to explore, expect a teammate to move this share of its speed ...
     "ambush_slack": 3.0,  # ... and wait for it where we can be this many steps after it at the latest
     "ambush_wait": 8.0,  # ... staying this many steps past its expected arrival  # steps before a teammate given up is pursued again without fresher news
+    # Search posts (not in MTARE; off = 0), as the `ir2` planner's `handover_post_age`: a robot
+    # whose map is complete waits for a teammate whose news is older than this many steps at the
+    # centre of its own region of the map (`search_posts`, by id among the others) instead of
+    # along the teammate's stale plan, and every such robot goes, linked or not.
+    "ambush_post_age": 0,
     # -- cohesion (not in MTARE; off = 0): viewpoints far from every teammate score less, so a team
     # stays loosely together and meets sooner. A teacher option for the learnt policy; the baseline
     # runs without it. Hybrid, 100 maps of eval seed 0 (D): off 1173, radius 120 / length 120:
@@ -398,7 +404,7 @@ class PursuitPlanner(GraphPlanner):
         for k in sorted(predicted):
             rec = view.teammates[k]
             ours = self.pursuit is not None and self.pursuit["k"] == k
-            if k in chasers and not (ours and self.robot_id < chasers[k]):
+            if k in chasers and not (ours and self.robot_id < chasers[k]) and not self.post_stale(view, k):
                 continue  # a teammate in contact already goes for it
             gu = self.gave_up.get(k)
             if gu is not None and rec.step <= gu[0] and view.step < gu[1]:
@@ -555,11 +561,19 @@ class PursuitPlanner(GraphPlanner):
             s.update(point=point, until=until)
         return -1, True
 
+    def post_stale(self, view: RobotView, k: int) -> bool:
+        """Whether to wait for teammate k at a search post (`ambush_post_age`): its news is stale
+        and our map is complete."""
+        return 0 < self.knobs["ambush_post_age"] < view.teammate_age(k) and not view.belief.frontier.any()
+
     def ambush_point(self, view: RobotView, g, D_me: np.ndarray, k: int):
         """(point, wait-until step) of the ambush for teammate k, or (None, 0) when every point
         of its plan has been tried since the last news of it."""
         k_ = self.knobs
         rec = view.teammates[k]
+        if self.post_stale(view, k):
+            post = search_post(view.belief.grid == FREE, view.n_robots, self.robot_id, k)
+            return np.asarray(post, float), 2 ** 62  # wait there for news
         chain, last_route, cum, progress, speed_k = extended_chain(rec, view.step, self.speed(view), k_["ambush_pace"])
         t_k = (cum - progress) / speed_k  # steps from now until k is expected there
         nodes = np.array([reachable_nearest(g, D_me, p) for p in chain])
