@@ -317,6 +317,25 @@ def test_ir2_handover_waits_at_its_own_post_for_a_teammate_with_stale_news(post_
     assert p._handed[1]["point"] == (200, 13)
 
 
+def test_ir2_commits_to_the_nearest_utility_when_its_map_stops_growing():
+    """`commit_after`: a robot whose map grew by less than commit_gain of the area over its last
+    commit_after decisions, with utility left in its graph, drives to the nearest node with
+    utility (the slot toward it is the only one open) until its map grows again."""
+    b = corridor_belief(known_to=380)  # frontier at the east end only
+    v = RobotView(0, 2, 10, np.array([100, 13]), b, {}, [])
+    off = make_planner("ir2", 0, 2, b.shape, {"checkpoint": "unused", "map_surplus": "off"})
+    p = make_planner("ir2", 0, 2, b.shape, {"checkpoint": "unused", "map_surplus": "off", "commit_after": 3})
+    for _ in range(3):
+        assert off.prepare(v).commit_slot == -1
+        assert p.prepare(v).commit_slot == -1  # not stuck for 3 decisions yet
+    prep = p.prepare(v)
+    assert prep.commit_slot > 0 and prep.graph.xy[prep.obs.neighbor_indices[prep.commit_slot], 0] > 100  # east
+    assert sorted(p.closed_slots(prep) + [prep.commit_slot]) == list(np.flatnonzero(prep.obs.neighbor_mask))
+    rows, cols = np.mgrid[10:17, 380:395]
+    b.observe(rows.ravel(), cols.ravel(), np.zeros(rows.size, bool))  # the map grows: the policy decides
+    assert p.prepare(v).commit_slot == -1
+
+
 @pytest.mark.parametrize("bridge", [True, False])
 def test_ir2_handover_grows_a_way_to_a_meeting_point_its_graph_does_not_reach(bridge):
     """`handover_bridge`: the meeting point (the frontier k shared, x=390) lies beyond our graph (it

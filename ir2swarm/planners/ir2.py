@@ -110,6 +110,14 @@ DEFAULTS = {
     # map 8 of eval seed 0, found at step 118 by a robot walking its way, never from the posts).
     "handover_post_age": 0,
     "handover_post_wait": 30,
+    # Commit when stuck (0 = off): a robot whose map grew by less than `commit_gain` of the map
+    # area over its last `commit_after` decisions while its graph still has utility drives to the
+    # nearest node with utility (by path) instead of the network's choice, until its map grows
+    # again. A greedy memoryless policy can dither between far frontiers in opposite directions
+    # (hybrid map 84 of eval seed 2: a lone robot paced in a 100-cell patch from step 24 to 169
+    # with 500 frontier cells in its map; `backtrack` only stops two-node shuttles).
+    "commit_after": 0,
+    "commit_gain": 0.002,
     # Spreading out (session 17): a robot within `spread_near` cells of a linked teammate with a
     # lower id lowers each slot's logit by spread * max(0, 1 - d / spread_radius), d the slot
     # node's distance to that teammate. Linked robots see one merged graph and the network,
@@ -137,6 +145,7 @@ class Prepared:
     back_slot: int = -1  # the slot leading straight back that `backtrack` closes now (-1: none)
     handover_slot: int = -1  # the slot `handover` takes now (-1: the policy decides)
     spread_penalty: np.ndarray | None = None  # [K] subtracted from the logits (`spread`), or None
+    commit_slot: int = -1  # the slot `commit_after` takes now (-1: the policy decides)
 
 
 class IR2Planner(GraphPlanner):
@@ -163,6 +172,7 @@ class IR2Planner(GraphPlanner):
         # teammate -> {step of its record, meeting points tried since, current point, wait until}
         self._handed: dict[int, dict] = {}
         self.handover_to: int | None = None  # the teammate this robot goes to meet (shared as intent["handover"])
+        self._explored: list[int] = []  # own map's free cells at each decision (`commit_after`)
 
     @property
     def policy(self):
@@ -214,8 +224,36 @@ class IR2Planner(GraphPlanner):
         goal = self.goal if own_goal is False else own_goal
         obs = keeper.observation(view, self.obs_params, map_surplus=self.map_surplus, own_goal=goal,
                                  allocated=self.reads_allocated)
+        hand = self.handover_slot(g, obs, view)
         return Prepared(g, obs, from_observation(obs), view.belief.version, self.back_slot(g, obs, view),
-                        self.handover_slot(g, obs, view), self.spread_penalty(obs, view))
+                        hand, self.spread_penalty(obs, view), self.commit_slot(g, obs, view) if hand < 0 else -1)
+
+    def commit_slot(self, g: CombinedGraph, obs: Observation, view: RobotView) -> int:
+        """The slot toward the nearest node with utility when this robot is stuck (`commit_after`),
+        else -1."""
+        w = self.knobs["commit_after"]
+        if w <= 0:
+            return -1
+        self._explored = [*self._explored[-w:], view.belief.free_cells]
+        grew = self._explored[-1] - self._explored[0]
+        if len(self._explored) <= w or grew >= self.knobs["commit_gain"] * view.belief.grid.size:
+            return -1
+        util = g.utility > 0
+        if not util.any() or not obs.neighbor_mask[1:].any():
+            return -1
+        cur = int(obs.current_index)
+        d_me, _ = g.dijkstra(cur)
+        d = np.where(util & np.isfinite(d_me), d_me, np.inf)
+        if not np.isfinite(d).any():
+            return -1
+        target = int(np.argmin(d))
+        if target == cur:
+            return -1
+        d_goal, _ = g.dijkstra(target)
+        slots = np.flatnonzero(obs.neighbor_mask[1:]) + 1
+        nodes = obs.neighbor_indices[slots]
+        cost = np.hypot(*(g.xy[nodes] - g.xy[cur]).T) + d_goal[nodes]
+        return int(slots[int(np.argmin(cost))]) if np.isfinite(cost).any() else -1
 
     def spread_penalty(self, obs: Observation, view: RobotView) -> np.ndarray | None:
         """[K] logit penalties that push this robot off a linked lower-id teammate it stands next
@@ -351,8 +389,9 @@ class IR2Planner(GraphPlanner):
         """Open slots this robot may not take now: every slot but the handover's (`handover`), or
         the idle stay (`stay_with_utility`, `stay_when_owed`) and the unchanged-map way back
         (`backtrack`); never every open slot."""
-        if prep.handover_slot >= 0:
-            return [int(s) for s in np.flatnonzero(prep.obs.neighbor_mask) if s != prep.handover_slot]
+        for rule in (prep.handover_slot, prep.commit_slot):
+            if rule >= 0:
+                return [int(s) for s in np.flatnonzero(prep.obs.neighbor_mask) if s != rule]
         closed = []
         if not self.knobs["stay_with_utility"] and stay_is_idle(prep.obs):
             closed.append(0)

@@ -321,9 +321,9 @@ class Rollouts:
 
 def policy_decides(prep) -> bool:
     """Whether the network makes this decision: not where a planner rule takes the robot's move
-    (`handover`). Cloning those states would only teach the teacher's choice where the network
-    never chooses (pursuit's labels there are mostly "stay")."""
-    return prep.handover_slot < 0
+    (`handover`, `commit_after`). Cloning those states would only teach the teacher's choice where
+    the network never chooses (pursuit's labels there are mostly "stay")."""
+    return prep.handover_slot < 0 and prep.commit_slot < 0
 
 
 def episode_score(m: dict) -> tuple:
