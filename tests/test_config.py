@@ -1,3 +1,5 @@
+from pathlib import Path
+
 import pytest
 
 from ir2swarm.config import Config, ConfigError, load_config
@@ -95,3 +97,22 @@ def test_bad_planners_sections_name_the_key(tmp_path, text, key):
     path.write_text(text)
     with pytest.raises(ConfigError, match=key.replace(".", r"\.")):
         load_config(path)
+
+
+def test_every_shipped_config_loads_and_names_real_planner_knobs():
+    """A typo in a shipped preset (a key, a planner knob) fails here, not in the middle of a run."""
+    from ir2swarm.planners import make_planner
+    from ir2swarm.train.config import load_train_config
+
+    root = Path(__file__).parent.parent / "configs"
+    names = sorted(p.name for p in root.glob("*.yaml"))
+    assert {"default.yaml", "paper-hybrid.yaml", "diag-hybrid-posts.yaml", "train-smoke.yaml"} <= set(names)
+    for name in names:
+        if name == "robot.yaml":
+            continue  # a robot agent's file (robot_agent.hardware), not a simulation preset
+        if name.startswith("train-"):
+            load_train_config(root / name)
+            continue
+        cfg = load_config(root / name)
+        for planner, knobs in cfg.planners.items():
+            make_planner(planner, 0, 2, (64, 64), dict(knobs))
