@@ -201,19 +201,23 @@ def test_connected_robots_explore_distinct_goals_and_agree_on_who_goes_where():
 
 
 # -- the endgame ------------------------------------------------------------------------------------
-def test_with_a_complete_map_it_waits_for_a_teammate_where_it_will_come():
-    # our map is the whole corridor; the teammate (behind) heads east along the corridor: we can be
-    # at a point of its chain before it, and wait there
+def sensed_corridor(at):
+    """The corridor with robot 0 (of 2) having sensed all of it on a walk east, now standing at `at`."""
     gt = corridor()
     sim = Simulator(SimConfig(n_robots=2, sensor_range=200), CommsConfig(model="proximity", range=1.0))
     sim.reset(gt, seed=0)
-    for x in range(5, 160, 20):
-        sim.set_position(0, (x, 10))
+    for x in [*range(5, 160, 20), at[0]]:
+        sim.set_position(0, (x, at[1]))
         sim.sense(0)
-    sim.set_position(0, (150, 10))
-    sim.sense(0)
+    assert not sim.robots[0].belief.frontier.any()
+    return gt, sim
+
+
+def test_with_a_complete_map_it_waits_for_a_teammate_where_it_will_come():
+    # our map is the whole corridor; the teammate (behind) heads east along the corridor: we can be
+    # at a point of its chain before it, and wait there
+    gt, sim = sensed_corridor((150, 10))
     r = sim.robots[0]
-    assert not r.belief.frontier.any()
     k = record((10, 10), 10, 500, route=[[10, 10], [20, 10]], planned=10, speed=10.0, mode=EXPLORE,
                tour=[[60, 10]], frontier=[[100, 10]])
     p = PursuitPlanner(0, 2, gt.shape, {}, graph=dict(GRAPH))
@@ -235,16 +239,8 @@ def test_with_a_complete_map_and_stale_news_it_waits_at_its_own_search_post(post
     """`ambush_post_age` (off in the baseline): finished robots all plan on the same stale record,
     so they ambush at the same point of its plan; with posts each robot but k waits at the centre
     of its own region of the map, by id."""
-    gt = corridor()
-    sim = Simulator(SimConfig(n_robots=1, sensor_range=200), CommsConfig(model="proximity", range=1.0))
-    sim.reset(gt, seed=0)
-    for x in range(5, 160, 20):
-        sim.set_position(0, (x, 10))
-        sim.sense(0)
-    sim.set_position(0, (80, 10))
-    sim.sense(0)
+    gt, sim = sensed_corridor((80, 10))
     b = sim.robots[0].belief
-    assert not b.frontier.any()
     k = record((10, 10), 10, 500, route=[[10, 10], [20, 10]], planned=10, speed=10.0, mode=EXPLORE,
                tour=[[60, 10]], frontier=[[100, 10]])
     points = {}
