@@ -336,6 +336,29 @@ def test_ir2_commits_to_the_nearest_utility_when_its_map_stops_growing():
     assert p.prepare(v).commit_slot == -1
 
 
+def test_ir2_commits_only_when_alone_and_never_to_a_node_it_stood_on():
+    """`commit_alone`: a linked robot is never committed, an unlinked one only after that many
+    decisions alone; and the commitment goes to a node with utility the robot has not stood on
+    (frontier seen through a gap it cannot pass stays frontier however often it comes back)."""
+    b = corridor_belief(known_to=380)
+    p = make_planner("ir2", 0, 2, b.shape, {"checkpoint": "unused", "map_surplus": "off", "commit_after": 3,
+                                           "commit_alone": 5})
+    linked = RobotView(0, 2, 10, np.array([100, 13]), b, {}, [1])
+    alone = RobotView(0, 2, 10, np.array([100, 13]), b, {}, [])
+    for _ in range(6):
+        assert p.prepare(linked).commit_slot == -1  # stuck, but linked
+    for _ in range(4):
+        assert p.prepare(alone).commit_slot == -1  # alone for fewer than 5 decisions
+    prep = p.prepare(alone)
+    assert prep.commit_slot > 0
+    assert p.prepare(linked).commit_slot == -1  # a link resets the count
+    for node in np.flatnonzero(prep.graph.utility > 0):
+        p.visits[int(prep.graph.ids[node])] += 1  # it has stood on every node that sees the frontier
+    for _ in range(6):
+        prep = p.prepare(alone)
+    assert prep.commit_slot == -1 and (prep.graph.utility > 0).any()
+
+
 @pytest.mark.parametrize("bridge", [True, False])
 def test_ir2_handover_grows_a_way_to_a_meeting_point_its_graph_does_not_reach(bridge):
     """`handover_bridge`: the meeting point (the frontier k shared, x=390) lies beyond our graph (it

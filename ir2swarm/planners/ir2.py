@@ -112,14 +112,18 @@ DEFAULTS = {
     "handover_post_wait": 30,
     # Commit when stuck (0 = off): a robot whose map grew by less than `commit_gain` of the map
     # area over its last `commit_after` decisions while its graph still has utility drives to the
-    # nearest node with utility (by path) instead of the network's choice, until its map grows
-    # again. A greedy memoryless policy can dither between far frontiers in opposite directions
-    # (hybrid map 84 of eval seed 2: a lone robot paced in a 100-cell patch from step 24 to 169
+    # nearest node with utility (by path) that it has not stood on (session 30; before, any)
+    # instead of the network's choice, until its map grows again. A greedy memoryless policy can
+    # dither between far frontiers in opposite directions (hybrid map 84 of eval seed 2: a lone robot paced in a 100-cell patch from step 24 to 169
     # with 500 frontier cells in its map; `backtrack` only stops two-node shuttles). At 15 it
     # rescued such robots but cut into ordinary drives through explored ground: hybrid seeds 1 / 2
     # (100 maps each) +61.9 +- 24.7 / +28.4 +- 18.2 cells against off, S 97 / 99 % (off: 99 / 100).
     "commit_after": 0,
     "commit_gain": 0.002,
+    # With `commit_after`, commit only after this many steps without a link to any teammate (0 =
+    # linked or not): a lone robot that dithers explores slowly what its team may be waiting for,
+    # while a linked robot's long drive is usually toward the part its team left it.
+    "commit_alone": 0,
     # Spreading out (session 17): a robot within `spread_near` cells of a linked teammate with a
     # lower id lowers each slot's logit by spread * max(0, 1 - d / spread_radius), d the slot
     # node's distance to that teammate. Linked robots see one merged graph and the network,
@@ -175,6 +179,7 @@ class IR2Planner(GraphPlanner):
         self._handed: dict[int, dict] = {}
         self.handover_to: int | None = None  # the teammate this robot goes to meet (shared as intent["handover"])
         self._explored: list[int] = []  # own map's free cells at each decision (`commit_after`)
+        self._alone = 0  # decisions since this robot was last linked to a teammate (`commit_alone`)
 
     @property
     def policy(self):
@@ -227,20 +232,26 @@ class IR2Planner(GraphPlanner):
         obs = keeper.observation(view, self.obs_params, map_surplus=self.map_surplus, own_goal=goal,
                                  allocated=self.reads_allocated)
         hand = self.handover_slot(g, obs, view)
+        commit = self.commit_slot(g, obs, view)  # every decision: it keeps the windows its test reads
         return Prepared(g, obs, from_observation(obs), view.belief.version, self.back_slot(g, obs, view),
-                        hand, self.spread_penalty(obs, view), self.commit_slot(g, obs, view) if hand < 0 else -1)
+                        hand, self.spread_penalty(obs, view), commit if hand < 0 else -1)
 
     def commit_slot(self, g: CombinedGraph, obs: Observation, view: RobotView) -> int:
-        """The slot toward the nearest node with utility when this robot is stuck (`commit_after`),
-        else -1."""
+        """The slot toward the nearest node with utility that this robot has not stood on, when it
+        is stuck (`commit_after`, `commit_alone`), else -1."""
         w = self.knobs["commit_after"]
         if w <= 0:
             return -1
         self._explored = [*self._explored[-w:], view.belief.free_cells]
+        self._alone = 0 if view.connected else self._alone + 1
+        if self._alone < self.knobs["commit_alone"]:
+            return -1
         grew = self._explored[-1] - self._explored[0]
         if len(self._explored) <= w or grew >= self.knobs["commit_gain"] * view.belief.grid.size:
             return -1
-        util = g.utility > 0
+        # not a node it stood on: frontier seen there through a gap too narrow to drive or see
+        # through again stays frontier however often the robot returns (pursuit discounts them too)
+        util = (g.utility > 0) & ~np.isin(g.ids, self.visited_ids())
         if not util.any() or not obs.neighbor_mask[1:].any():
             return -1
         cur = int(obs.current_index)
