@@ -106,7 +106,7 @@ def test_every_shipped_config_loads_and_names_real_planner_knobs():
 
     root = Path(__file__).parent.parent / "configs"
     names = sorted(p.name for p in root.glob("*.yaml"))
-    assert {"default.yaml", "paper-hybrid.yaml", "diag-hybrid-posts.yaml", "train-smoke.yaml"} <= set(names)
+    assert {"default.yaml", "paper-hybrid.yaml", "diag-hybrid-noposts.yaml", "train-smoke.yaml"} <= set(names)
     for name in names:
         if name == "robot.yaml":
             continue  # a robot agent's file (robot_agent.hardware), not a simulation preset

@@ -108,7 +108,13 @@ DEFAULTS = {
     # for `handover_post_wait` steps (the lone robot, exploring, comes within range of one), then
     # walks k's way as before (a lone robot stuck pacing with frontier left never comes: hybrid
     # map 8 of eval seed 0, found at step 118 by a robot walking its way, never from the posts).
-    "handover_post_age": 0,
+    # On since session 30. Against 0, shipped 2w, 100 maps per eval seed (S % / D, paired dD):
+    # hybrid seeds 0, 2-5 99.4 / 1179.5 against 99.2 / 1190.7, -11.2 +- 4.0; held-out seeds 6, 7
+    # -7.3 +- 7.7 and -1.5 +- 6.6 (S 100 / 99 against 100 / 100); corridor seeds 0, 2-5 97.0 / 3302
+    # against 96.6 / 3301, +0.6 +- 2.6; complex seeds 0, 3 (30 maps each) 100 / 5040 against
+    # 96.7 / 5192. Age 40 failed hybrid map 8 of seed 0; a 60-step wait was no better on the
+    # tail of long splits.
+    "handover_post_age": 60,
     "handover_post_wait": 30,
     # Commit when stuck (0 = off): a robot whose map grew by less than `commit_gain` of the map
     # area over its last `commit_after` decisions while its graph still has utility drives to the
@@ -122,7 +128,10 @@ DEFAULTS = {
     "commit_gain": 0.002,
     # With `commit_after`, commit only after this many steps without a link to any teammate (0 =
     # linked or not): a lone robot that dithers explores slowly what its team may be waiting for,
-    # while a linked robot's long drive is usually toward the part its team left it.
+    # while a linked robot's long drive is usually toward the part its team left it. Session 30,
+    # with posts, commit_after 15: on the 33 hybrid episodes (seeds 0, 2-5) with a robot alone for
+    # 100+ steps, 40 shortened them by 75 +- 46 cells, but over all 500 maps it was +0.7 +- 4.2
+    # (99.4 % either way, 77 episodes changed), so the pair stays off.
     "commit_alone": 0,
     # Spreading out (session 17): a robot within `spread_near` cells of a linked teammate with a
     # lower id lowers each slot's logit by spread * max(0, 1 - d / spread_radius), d the slot

@@ -104,7 +104,9 @@ DEFAULTS = {
     # Search posts (not in MTARE; off = 0), as the `ir2` planner's `handover_post_age`: a robot
     # whose map is complete waits for a teammate whose news is older than this many steps at the
     # centre of its own region of the map (`search_posts`, by id among the others) instead of
-    # along the teammate's stale plan, and every such robot goes, linked or not.
+    # along the teammate's stale plan, and every such robot goes, linked or not. Off: the
+    # baseline stays MTARE's. Measured as the fairness control of the ir2 rule (session 30, hybrid
+    # seeds 0, 2-5, 500 maps): at 60, 99.4 % / 1184.3 against 99.2 % / 1190.7, -6.4 +- 2.9 cells.
     "ambush_post_age": 0,
     # -- cohesion (not in MTARE; off = 0): viewpoints far from every teammate score less, so a team
     # stays loosely together and meets sooner. A teacher option for the learnt policy; the baseline

@@ -1,7 +1,7 @@
-# Candidate rule (session 29, models/HISTORY.md): the paper preset configs/paper-corridor.yaml with
-# the ir2 planner's search posts on (finished robots wait at their own region's centre for a
-# teammate whose news is over 60 steps old). Not the default until pursuit is measured with the
-# same rule (ambush_post_age). `ir2swarm eval --config configs/diag-corridor-posts.yaml --planner ir2`.
+# The paper preset configs/paper-corridor.yaml with the ir2 planner's search posts off: the
+# handover as shipped until session 30 (finished robots walk a stale teammate's predicted way).
+# It reproduces the `2w-*` files of models/eval/:
+# `ir2swarm eval --config configs/diag-corridor-noposts.yaml --planner ir2`.
 sim:
   n_robots: 4
   max_steps: 196
@@ -28,4 +28,4 @@ planners:
     budget: 150
     replan_on_contact: true
   ir2:
-    handover_post_age: 60
+    handover_post_age: 0
