@@ -120,8 +120,10 @@ DEFAULTS = {
     # area over its last `commit_after` decisions while its graph still has utility drives to the
     # nearest node with utility (by path) that it has not stood on (session 30; before, any)
     # instead of the network's choice, until its map grows again. A greedy memoryless policy can
-    # dither between far frontiers in opposite directions (hybrid map 84 of eval seed 2: a lone robot paced in a 100-cell patch from step 24 to 169
-    # with 500 frontier cells in its map; `backtrack` only stops two-node shuttles). At 15 it
+    # dither between far frontiers in opposite directions (hybrid map 84 of eval seed 2: a lone
+    # robot paced in a 100-cell patch from step 24 to 169 with 500 frontier cells in its map;
+    # `backtrack` only stops two-node shuttles; most of its frontier was seen through a corner it
+    # cannot pass, so the nodes it stood on kept their utility). At 15 it
     # rescued such robots but cut into ordinary drives through explored ground: hybrid seeds 1 / 2
     # (100 maps each) +61.9 +- 24.7 / +28.4 +- 18.2 cells against off, S 97 / 99 % (off: 99 / 100).
     "commit_after": 0,
