@@ -1,0 +1,70 @@
+"""Does the student part from its teacher where a long split starts? (session 30)
+
+Usage: python scripts/split_agreement.py PRESET|YAML LONG WINDOW SEED:INDEX...
+Runs each episode with the greedy shipped policy driving and the pursuit teacher labelling every
+decision (the DAgger setting, `ir2swarm.train.env.SwarmEnv`). A split starts where a robot loses
+its last link and stays unlinked for LONG steps or more; its WINDOW decisions before that step are
+the split's decisions. Prints the student-teacher agreement there and elsewhere."""
+import sys
+
+import numpy as np
+import torch
+
+from ir2swarm.config import load_config
+from ir2swarm.eval.harness import episode_seed
+from ir2swarm.maps import generate
+from ir2swarm.policy import load_model
+from ir2swarm.policy.batch import collate
+from ir2swarm.train.env import SwarmEnv
+from ir2swarm.train.rollout import policy_decides
+
+preset, long_steps, window = sys.argv[1], int(sys.argv[2]), int(sys.argv[3])
+cfg = load_config(preset if preset.endswith(".yaml") else f"configs/paper-{preset}.yaml")
+policy, _ = load_model(None)
+torch.set_num_threads(1)
+tot = {"split": [0, 0], "other": [0, 0]}  # [agreeing, decisions]
+for tok in sys.argv[4:]:
+    seed, index = map(int, tok.split(":"))
+    es = episode_seed(seed, index)
+    env = SwarmEnv(cfg, teacher="pursuit", policy=policy)
+    preps = env.reset(generate(cfg.eval.kind, es), cfg.sim.n_robots, es)
+    n = env.n_robots
+    linked, agree = [], []  # per step: [n] linked flags; [n] 1 / 0 agreement, -1 no network decision
+    while True:
+        live = [i for i, p in enumerate(preps) if p is not None]
+        slots = [0] * n
+        if live:
+            with torch.no_grad():
+                logits = policy(collate([preps[i].inputs for i in live]))
+            for i, row in zip(live, logits):
+                slots[i] = int(env.students[i].allowed(row, preps[i]).argmax())
+        linked.append([bool(v.connected) for v in env.views])
+        agree.append([int(slots[i] == env.labels[i]) if preps[i] is not None and policy_decides(preps[i]) else -1
+                      for i in range(n)])
+        res = env.step(slots)
+        if res.done or res.truncated:
+            break
+        preps = env.observe()
+    linked, agree = np.array(linked), np.array(agree)
+    in_split = np.zeros_like(linked)
+    for i in range(n):
+        t = 1
+        while t < len(linked):
+            if linked[t - 1, i] and not linked[t, i]:
+                end = t
+                while end < len(linked) and not linked[end, i]:
+                    end += 1
+                if end - t >= long_steps:
+                    in_split[max(0, t - window):t, i] = True
+                t = end
+            t += 1
+    for key, mask in (("split", in_split), ("other", ~in_split)):
+        sel = mask & (agree >= 0)
+        tot[key][0] += int(agree[sel].sum())
+        tot[key][1] += int(sel.sum())
+    m = env.metrics()
+    print(f"s{seed} m{index}: steps {m['steps']} D {m['distance_max']:.0f} split decisions {int((in_split & (agree >= 0)).sum())}"
+          f" agree there {agree[in_split & (agree >= 0)].mean() if (in_split & (agree >= 0)).any() else float('nan'):.2f}"
+          f" elsewhere {agree[~in_split & (agree >= 0)].mean():.2f}", flush=True)
+for key, (a, d) in tot.items():
+    print(f"{key}: {d} decisions, agreement {a / max(d, 1):.3f}")
