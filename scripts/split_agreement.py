@@ -58,13 +58,14 @@ for tok in sys.argv[4:]:
                     in_split[max(0, t - window):t, i] = True
                 t = end
             t += 1
-    for key, mask in (("split", in_split), ("other", ~in_split)):
-        sel = mask & (agree >= 0)
-        tot[key][0] += int(agree[sel].sum())
-        tot[key][1] += int(sel.sum())
+    decided = agree >= 0
+    rates = {}
+    for key, mask in (("split", in_split & decided), ("other", ~in_split & decided)):
+        tot[key][0] += int(agree[mask].sum())
+        tot[key][1] += int(mask.sum())
+        rates[key] = agree[mask].mean() if mask.any() else float("nan")
     m = env.metrics()
-    print(f"s{seed} m{index}: steps {m['steps']} D {m['distance_max']:.0f} split decisions {int((in_split & (agree >= 0)).sum())}"
-          f" agree there {agree[in_split & (agree >= 0)].mean() if (in_split & (agree >= 0)).any() else float('nan'):.2f}"
-          f" elsewhere {agree[~in_split & (agree >= 0)].mean():.2f}", flush=True)
+    print(f"s{seed} m{index}: steps {m['steps']} D {m['distance_max']:.0f} split decisions "
+          f"{int((in_split & decided).sum())} agree there {rates['split']:.2f} elsewhere {rates['other']:.2f}", flush=True)
 for key, (a, d) in tot.items():
     print(f"{key}: {d} decisions, agreement {a / max(d, 1):.3f}")

@@ -123,9 +123,9 @@ DEFAULTS = {
     # dither between far frontiers in opposite directions (hybrid map 84 of eval seed 2: a lone
     # robot paced in a 100-cell patch from step 24 to 169 with 500 frontier cells in its map;
     # `backtrack` only stops two-node shuttles; most of its frontier was seen through a corner it
-    # cannot pass, so the nodes it stood on kept their utility). At 15 it
-    # rescued such robots but cut into ordinary drives through explored ground: hybrid seeds 1 / 2
-    # (100 maps each) +61.9 +- 24.7 / +28.4 +- 18.2 cells against off, S 97 / 99 % (off: 99 / 100).
+    # cannot pass, so the nodes it stood on kept their utility). At 15 it rescued such robots but
+    # cut into ordinary drives through explored ground: hybrid seeds 1 / 2 (100 maps each)
+    # +61.9 +- 24.7 / +28.4 +- 18.2 cells against off, S 97 / 99 % (off: 99 / 100).
     "commit_after": 0,
     "commit_gain": 0.002,
     # With `commit_after`, commit only after this many steps without a link to any teammate (0 =
