@@ -884,3 +884,51 @@ def test_critic_greedy_reads_the_smaller_critic_and_closes_empty_slots(tmp_path)
     mask = s["slot_mask"]
     assert torch.isinf(logits[~mask]).all() and (logits[~mask] < 0).all()
     assert torch.equal(logits[mask], torch.minimum(q1, q2)[mask]) and not torch.equal(q1[mask], q2[mask])
+
+
+def test_split_windows_mark_the_decisions_before_a_long_loss_of_every_link():
+    from ir2swarm.eval.episode import split_windows
+
+    linked = np.ones((14, 2), bool)
+    linked[4:8, 0] = False  # robot 0 alone for 4 steps from step 4: long at 4, not at 5
+    linked[10:, 0] = False  # and from step 10 to the end (4 steps)
+    linked[1:3, 1] = False  # robot 1 alone for 2 steps from step 1
+    mask = split_windows(linked, long_steps=4, window=3)
+    assert np.flatnonzero(mask[:, 0]).tolist() == [1, 2, 3, 7, 8, 9]
+    assert np.flatnonzero(mask[:, 1]).tolist() == []
+    assert np.flatnonzero(split_windows(linked, 2, 5)[:, 1]).tolist() == [0]  # clipped at the start
+    assert not split_windows(linked, 5, 3).any()
+
+
+def test_dagger_split_weight_repeats_the_split_decisions_and_can_self_label_the_rest(tmp_path, monkeypatch):
+    import ir2swarm.train.rollout as rollout
+
+    def cfg(**bc):
+        p = tmp_path / "t.yaml"
+        p.write_text("network: tiny\nenv: {sim: {sensor_range: 20}}\n")
+        return dataclasses.asdict(load_train_config(p, {"bc": {"teacher": "nearest", **bc}}))
+
+    spec = {"mode": "dagger", "kind": "simple", "map_seed": 3, "seed": 3, "n_robots": 2, "max_steps": 8}
+    plain = rollout.Rollouts(cfg()).run(spec)
+    n = len(plain["samples"])
+    assert n > 0 and plain["metrics"]["split_samples"] == 0
+    # every step of robot 0 counts as a split decision
+    monkeypatch.setattr(rollout, "split_windows",
+                        lambda linked, long, window: np.broadcast_to(np.arange(linked.shape[1]) == 0, linked.shape))
+    out = rollout.Rollouts(cfg(split_weight=3, label_elsewhere="student")).run(spec)
+    k = out["metrics"]["split_samples"]
+    assert 0 < k < n and len(out["samples"]) == 3 * k + (n - k)
+    # the split ones keep the teacher's label; the others carry the student's slot
+    linked = np.array([[True, True], [False, True], [False, True], [True, True]])
+    monkeypatch.setattr(rollout, "split_windows", lambda linked, long, window: np.array(
+        [[True, False], [False, False], [False, True], [False, False]]))
+    worker = rollout.Rollouts(cfg(split_weight=2, label_elsewhere="student"))
+    samples = [("a", 5), ("b", 6), ("c", 7)]
+    where = [(0, 0, 1), (0, 1, 2), (2, 1, 3)]  # (step, robot, student's slot)
+    assert worker.weight_splits(samples, where, linked) == ([("a", 5), ("a", 5), ("b", 2), ("c", 7), ("c", 7)], 2)
+    worker = rollout.Rollouts(cfg(split_weight=1))
+    assert worker.weight_splits(samples, where, linked) == (samples, 2)
+    with pytest.raises(ConfigError, match="label_elsewhere student: needs bc.split_weight"):
+        load_train_config(tmp_path / "t.yaml", {"bc": {"label_elsewhere": "student"}})
+    with pytest.raises(ConfigError, match="label_elsewhere: expected teacher or student"):
+        load_train_config(tmp_path / "t.yaml", {"bc": {"split_weight": 2, "label_elsewhere": "self"}})

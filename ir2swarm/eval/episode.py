@@ -102,3 +102,24 @@ def alone_steps(alone: list[int], components: list[list[int]]) -> list[int]:
     """Each robot's count of consecutive steps without any link, after a step with these components."""
     solo = {c[0] for c in components if len(c) == 1}
     return [a + 1 if i in solo else 0 for i, a in enumerate(alone)]
+
+
+def split_windows(linked: np.ndarray, long_steps: int, window: int) -> np.ndarray:
+    """[steps, n] bool from per-step link flags `linked` ([steps, n]: robot has a teammate in its
+    component): True on the `window` steps before each step where a robot loses its last link and
+    stays unlinked for `long_steps` or more (to the episode's end counts). The decisions that start
+    a long split, found in hindsight (DAgger weights them, `bc.split_weight`)."""
+    linked = np.asarray(linked, bool)
+    out = np.zeros_like(linked)
+    for i in range(linked.shape[1]):
+        t = 1
+        while t < len(linked):
+            if linked[t - 1, i] and not linked[t, i]:
+                end = t
+                while end < len(linked) and not linked[end, i]:
+                    end += 1
+                if end - t >= long_steps:
+                    out[max(0, t - window):t, i] = True
+                t = end
+            t += 1
+    return out

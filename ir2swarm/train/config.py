@@ -60,6 +60,16 @@ class BCConfig:
     branch_slots: int = 1
     branch_margin: float = 0.0
     branch_anchor: int = 0  # other decisions of the greedy episode kept with the greedy slot as label
+    # DAgger weighted toward the decisions that start a long split (session 31): each of the
+    # `split_window` decisions before a robot loses its last link for `split_long`+ steps (found
+    # after the episode) enters the dataset `split_weight` times (0 = off). On those states the
+    # student agrees with pursuit less than elsewhere, and pursuit's moves there shorten most such
+    # episodes (`scripts/split_override.py`). `label_elsewhere: student` labels the other decisions
+    # with the student's own greedy slot, so that only the split states pull the policy
+    split_long: int = 100
+    split_window: int = 10
+    split_weight: int = 0
+    label_elsewhere: str = "teacher"  # or "student"
 
 
 @dataclass
@@ -178,6 +188,12 @@ def load_train_config(path: str | Path | None, overrides: dict | None = None) ->
             raise ConfigError(f"bc.branch_slots: must be >= 1, got {b.branch_slots}")
         if b.branch_states > 0 and b.select:
             raise ConfigError("bc.branch_states and bc.select: choose one way of labelling")
+        if b.split_weight < 0 or b.split_long < 1 or b.split_window < 1:
+            raise ConfigError("bc.split_weight must be >= 0; bc.split_long, split_window >= 1")
+        if b.label_elsewhere not in ("teacher", "student"):
+            raise ConfigError(f"bc.label_elsewhere: expected teacher or student, got {b.label_elsewhere!r}")
+        if b.label_elsewhere == "student" and b.split_weight == 0:
+            raise ConfigError("bc.label_elsewhere student: needs bc.split_weight > 0 (else no label is the teacher's)")
         if cfg.sac.warmup_target not in ("td", "mc"):
             raise ConfigError(f"sac.warmup_target: expected td or mc, got {cfg.sac.warmup_target!r}")
         if cfg.sac.kl_weight < 0:

@@ -28,7 +28,7 @@ import time
 import numpy as np
 import torch
 
-from ir2swarm.eval.episode import alone_steps
+from ir2swarm.eval.episode import alone_steps, split_windows
 from ir2swarm.maps import generate, load_map
 from ir2swarm.policy import PolicyNet, collate, net_config
 from ir2swarm.train.config import TrainConfig, parse_candidate
@@ -80,7 +80,10 @@ class Rollouts:
         beta = float(spec.get("beta", 0.0))
         ret = np.zeros(env.n_robots)
         agree = decisions = 0
+        linked: list[list[bool]] = []  # per step, robot has a link (for bc.split_weight)
+        where: list[tuple[int, int, int]] = []  # each sample's (step, robot, student's slot)
         while True:
+            linked.append([bool(v.connected) for v in env.views])
             # SAC learns from the action set the robot has (no idle stays): the mask travels in the input
             inputs = [None if p is None else s.action_input(p) if mode == "sac" else p.inputs
                       for s, p in zip(env.students, preps)]
@@ -100,6 +103,7 @@ class Rollouts:
             for i in live:
                 if teacher and policy_decides(preps[i]):
                     samples.append((inputs[i], labels[i]))
+                    where.append((len(linked) - 1, i, slots[i]))
                     agree += int(slots[i] == labels[i])
                 decisions += 1
             res = env.step(slots, use_teacher)
@@ -123,11 +127,30 @@ class Rollouts:
                     last = preps[i].inputs if preps[i] is not None and not p["done"] else p["obs"]
                     transitions.append(p | {"next": last})
             add_returns(transitions, cfg.sac.gamma)
+        split_samples = 0
+        if mode == "dagger" and cfg.bc.split_weight > 0:
+            samples, split_samples = self.weight_splits(samples, where, np.array(linked))
         metrics = env.metrics()
         metrics.update({"return": float(ret.mean()), "decisions": decisions, "n_robots": env.n_robots,
+                        "split_samples": split_samples,
                         "teacher_agreement": agree / decisions if teacher and decisions else None,
                         "wall_s": time.perf_counter() - t0, "map": map_name(spec)})
         return {"spec": spec, "metrics": metrics, "samples": samples, "transitions": transitions}
+
+    def weight_splits(self, samples: list, where: list, linked: np.ndarray) -> tuple[list, int]:
+        """`bc.split_weight` copies of each DAgger sample among the decisions that start a long
+        split (`split_windows`); the others once, labelled by the teacher or (`label_elsewhere:
+        student`) by the student's own greedy slot. Returns the samples and how many were split ones."""
+        b = self.cfg.bc
+        mask = split_windows(linked, b.split_long, b.split_window)
+        out, n_split = [], 0
+        for (inp, label), (t, i, own) in zip(samples, where):
+            if mask[t, i]:
+                out.extend([(inp, label)] * b.split_weight)
+                n_split += 1
+            else:
+                out.append((inp, own if b.label_elsewhere == "student" else label))
+        return out, n_split
 
     def allowed_logits(self, env: SwarmEnv, preps: list, live: list[int], inputs: list) -> torch.Tensor:
         """The policy's logits for the `live` robots, batched, with the slots each may not take

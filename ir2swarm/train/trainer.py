@@ -38,7 +38,7 @@ CHECKPOINT_FORMAT = 1
 LOG_FIELDS = ["wall_s", "stage", "phase", "episode", "updates", "map", "n_robots", "return", "success", "steps",
               "distance_max", "beta", "teacher_agreement", "bc_loss", "bc_acc", "q_loss", "pi_loss", "alpha",
               "entropy", "val_success", "val_distance", "teacher_val_distance", "winner",
-              "relabelled", "cql_gap"]
+              "relabelled", "cql_gap", "split_samples"]
 _TRAIN_TAG = 0x1C2  # first word of every training seed: a stream of its own
 
 
@@ -420,6 +420,7 @@ class Trainer:
                "success": int(m["success"]), "steps": m["steps"], "distance_max": m["distance_max"],
                "beta": round(spec.get("beta", 0.0), 3), "teacher_agreement": m.get("teacher_agreement"),
                "winner": m.get("winner"), "relabelled": m.get("relabelled"),
+               "split_samples": m.get("split_samples"),
                **{k: round(v, 5) for k, v in stats.items()}}
         self.log(row)
         self.show(row)
