@@ -4,7 +4,8 @@
 # is behind pursuit on complex ones (+501 ± 251 cells over 60 maps of eval seeds 3 and 6); the
 # whole-network DAgger runs (2v, 2-splits) drifted, the input-layer-only one (2w) did not.
 # Complex episodes as the paper preset plays them: 5 robots, 384 steps, every move split (the
-# default split_radius 0).
+# default split_radius 0). Outcome (session 31): episode 35 looked even with pursuit on complex
+# seeds 3 and 6 and lost on seed 0 (+509 ± 211 against 2w) and on hybrid seed 0; not kept.
 stage: 2
 network: small-12
 init_from: models/ir2.pt  # stage 2w

@@ -5,7 +5,9 @@
 # episodes (scripts/split_override.py). Each such decision enters the dataset `split_weight` times
 # with pursuit's label; every other decision is labelled with the student's own greedy slot, so
 # that only the split states pull the whole network (whole-network DAgger toward pursuit's labels
-# everywhere drifted, stage 2v).
+# everywhere drifted, stage 2v). Outcome (session 31): it drifted too (episode 117 on hybrid seed 6:
+# +106 ± 43 cells against 2w), and random moves on those steps shorten the episodes as much as
+# pursuit's do, so the premise does not hold; not kept.
 stage: 2
 network: small-12
 init_from: models/ir2.pt  # stage 2w

@@ -38,15 +38,15 @@ def play(cfg, policy, seed: int, index: int, teacher_at=None, random_at=None):
     while True:
         live = [i for i, p in enumerate(preps) if p is not None]
         slots = [0] * n
+        t = len(linked)
         if live:
             with torch.no_grad():
                 logits = policy(collate([preps[i].inputs for i in live]))
-        t = len(linked)
-        for i, row in zip(live, logits if live else []):
-            row = env.students[i].allowed(row, preps[i])
-            slots[i] = int(row.argmax())
-            if random_at is not None and t < len(random_at) and random_at[t, i]:
-                slots[i] = int(rng.choice(np.flatnonzero(torch.isfinite(row).numpy())))
+            for i, row in zip(live, logits):
+                row = env.students[i].allowed(row, preps[i])
+                slots[i] = int(row.argmax())
+                if random_at is not None and t < len(random_at) and random_at[t, i]:
+                    slots[i] = int(rng.choice(np.flatnonzero(torch.isfinite(row).numpy())))
         linked.append([bool(v.connected) for v in env.views])
         agree.append([int(slots[i] == env.labels[i]) if preps[i] is not None and policy_decides(preps[i]) else -1
                       for i in range(n)])

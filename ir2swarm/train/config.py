@@ -62,10 +62,11 @@ class BCConfig:
     branch_anchor: int = 0  # other decisions of the greedy episode kept with the greedy slot as label
     # DAgger weighted toward the decisions that start a long split (session 31): each of the
     # `split_window` decisions before a robot loses its last link for `split_long`+ steps (found
-    # after the episode) enters the dataset `split_weight` times (0 = off). On those states the
-    # student agrees with pursuit less than elsewhere, and pursuit's moves there shorten most such
-    # episodes (`scripts/split_override.py`). `label_elsewhere: student` labels the other decisions
-    # with the student's own greedy slot, so that only the split states pull the policy
+    # after the episode) enters the dataset `split_weight` times (0 = off). `label_elsewhere:
+    # student` labels the other decisions with the student's own greedy slot, so that only the
+    # split states pull the policy. Tried in stage 2-splits and not kept: the whole network drifted,
+    # and pursuit's moves there shorten those episodes no more than random moves do
+    # (`scripts/split_override.py --random`; "Session 31" in models/HISTORY.md)
     split_long: int = 100
     split_window: int = 10
     split_weight: int = 0
