@@ -317,6 +317,53 @@ def test_ir2_handover_waits_at_its_own_post_for_a_teammate_with_stale_news(post_
     assert p._handed[1]["point"] == (200, 13)
 
 
+@pytest.mark.parametrize("planner", ["ir2", "pursuit"])
+def test_posts_for_a_lost_teammate_can_cut_only_what_it_had_not_seen(planner):
+    """`handover_post_region` / `ambush_post_region` "unseen": the posts cut the free cells the lost
+    teammate had not seen at its last link with us (it must still explore them), not the whole map;
+    all of the map for a teammate never linked to us."""
+    from ir2swarm.belief import FREE
+    from ir2swarm.config import ConfigError
+    from ir2swarm.planners.common import search_post
+
+    def complete(b):  # what we see after the link: the rest of the corridor, closed at x=399
+        rows, cols = np.mgrid[10:17, 200:399]
+        b.observe(rows.ravel(), cols.ravel(), np.zeros(rows.size, bool))
+        for wall in (9, 17):
+            b.observe(np.full(200, wall), np.arange(199, 399), np.ones(200, bool))
+        b.observe(np.arange(9, 18), np.full(9, 399), np.ones(9, bool))
+        return b
+
+    then = corridor_belief(known_to=200)  # our shared map when k (robot 1) was last linked, step 5
+    now = complete(corridor_belief(known_to=200))
+    assert not now.frontier.any()
+    knob = {"ir2": "handover_post", "pursuit": "ambush_post"}[planner]
+    extra = {"checkpoint": "unused", "map_surplus": "off"} if planner == "ir2" else {}
+    intent = {"heading": None, "frontier": [[200, 13]], "goal": None}
+    posts = {}
+    for region in ("map", "unseen"):
+        for met in (True, False):
+            p = make_planner(planner, 0, 3, now.shape, {**extra, f"{knob}_age": 40, f"{knob}_region": region})
+            k_rec = TeammateRecord(np.array([150, 13]), 5, then.free_cells, intent)
+            step = p.prepare if planner == "ir2" else p.decide  # (no model file: the rules only)
+            b = corridor_belief(known_to=200)
+            if met:
+                step(RobotView(0, 3, 5, np.array([150, 13]), b, {1: k_rec}, [1], distance=50.0))
+            v = RobotView(0, 3, 60, np.array([160, 13]), complete(b), {1: k_rec}, [], distance=600.0)
+            step(v)
+            posts[region, met] = p.post_free(v, 1, region)
+            if planner == "ir2" and met:  # where it waits: its post in the region (robot 0: the west half)
+                assert (p._handed[1]["point"][0] > 200) == (region == "unseen")
+    free = now.grid == FREE
+    assert np.array_equal(posts["map", True], free) and np.array_equal(posts["unseen", False], free)
+    unseen = posts["unseen", True]
+    assert unseen.any() and not (unseen & (then.grid == FREE)).any() and (free[:, 250:] == unseen[:, 250:]).all()
+    # robot 0's post: the west half of the whole corridor, or the west half of the part k had not seen
+    assert search_post(posts["map", True], 3, 0, 1)[0] < 200 < search_post(unseen, 3, 0, 1)[0]
+    with pytest.raises(ConfigError):
+        make_planner(planner, 0, 3, now.shape, {**extra, f"{knob}_region": "everywhere"})
+
+
 def test_ir2_commits_to_the_nearest_utility_when_its_map_stops_growing():
     """`commit_after`: a robot whose map grew by less than commit_gain of the area over its last
     commit_after decisions, with utility left in its graph, drives to the nearest node with

@@ -61,6 +61,9 @@ class GraphPlanner(Planner):
         self.max_hop = motion["max_hop_spacings"] * self.graph.params.node_spacing  # cells (0: whole edges)
         self.split_radius = motion["split_radius"]
         self._frontier: np.ndarray | None = None
+        # teammate -> our free cells at the last decision it was linked to us (the maps of a
+        # component are merged, so: what it knew then); kept by `note_links`, read by `post_free`
+        self.known_at_link: dict[int, np.ndarray] = {}
 
     # -- graph upkeep ------------------------------------------------------------------------------
     def refresh(self, view: RobotView) -> CombinedGraph:
@@ -75,6 +78,25 @@ class GraphPlanner(Planner):
                           changed_cells=changed)
         self.visits[self.graph.node_id(view.position)] += 1
         return self.graph.combined
+
+    def note_links(self, view: RobotView) -> None:
+        """Remember the map each linked teammate holds now (ours: a component shares one map)."""
+        if view.connected:
+            free = view.belief.grid == FREE
+            for k in view.connected:
+                self.known_at_link[k] = free
+
+    def post_free(self, view: RobotView, k: int, region: str) -> np.ndarray:
+        """The free cells to cut into search posts for lost teammate k: region "map", all of ours;
+        "unseen", those it had not seen when last linked to us (`note_links`), which it must
+        still explore, so it passes near each post sooner or later; all of ours when under 1 %
+        of the map is left so (it may be done with them, or we never met it)."""
+        free = view.belief.grid == FREE
+        seen = self.known_at_link.get(k)
+        if region == "map" or seen is None:
+            return free
+        unseen = free & ~seen
+        return unseen if unseen.sum() >= 0.01 * free.size else free
 
     def believe(self, view: RobotView) -> dict[int, Any]:
         """view.teammates with the position set to None where `contradicted_teammates` rules it out.

@@ -116,6 +116,12 @@ DEFAULTS = {
     # tail of long splits.
     "handover_post_age": 60,
     "handover_post_wait": 30,
+    # Which free cells the posts cut: "map", all of the (complete) map; "unseen", those the lost
+    # teammate had not seen when it was last linked to this robot (`GraphPlanner.post_free`).
+    # Session 32: in the long splits (100+ steps alone) of hybrid eval maps the union of the maps
+    # was complete 60-110 steps before the lone robot was found, mostly while it explored alone
+    # what its team knew; it must pass every part of its unseen region, not of the whole map.
+    "handover_post_region": "map",
     # Commit when stuck (0 = off): a robot whose map grew by less than `commit_gain` of the map
     # area over its last `commit_after` decisions while its graph still has utility drives to the
     # nearest node with utility (by path) that it has not stood on (session 30; before, any)
@@ -179,6 +185,9 @@ class IR2Planner(GraphPlanner):
             raise ConfigError(f"planner.map_surplus: expected model, on or off, got {self.knobs['map_surplus']!r}")
         if self.knobs["backtrack"] not in ("open", "once", "closed"):
             raise ConfigError(f"planner.backtrack: expected open, once or closed, got {self.knobs['backtrack']!r}")
+        if self.knobs["handover_post_region"] not in ("map", "unseen"):
+            raise ConfigError("planner.handover_post_region: expected map or unseen, got "
+                              f"{self.knobs['handover_post_region']!r}")
         if not self.knobs["temperature"] > 0:
             raise ConfigError(f"planner.temperature: must be > 0, got {self.knobs['temperature']!r}")
         self._policy = policy  # injected by training; else loaded lazily from the model file
@@ -242,6 +251,8 @@ class IR2Planner(GraphPlanner):
         goal = self.goal if own_goal is False else own_goal
         obs = keeper.observation(view, self.obs_params, map_surplus=self.map_surplus, own_goal=goal,
                                  allocated=self.reads_allocated)
+        if self.knobs["handover_post_age"] > 0:
+            self.note_links(view)
         hand = self.handover_slot(g, obs, view)
         commit = self.commit_slot(g, obs, view)  # every decision: it keeps the windows its test reads
         return Prepared(g, obs, from_observation(obs), view.belief.version, self.back_slot(g, obs, view),
@@ -352,7 +363,8 @@ class IR2Planner(GraphPlanner):
                 s = self._handed[k] = {"step": rec.step, "tried": [], "point": None, "until": 0}
             for _ in range(4):
                 if s["point"] is None and self.stale(view, k) and not s.get("posted"):  # wait at our post
-                    post = search_post(view.belief.grid == FREE, view.n_robots, self.robot_id, k)
+                    post = search_post(self.post_free(view, k, self.knobs["handover_post_region"]),
+                                       view.n_robots, self.robot_id, k)
                     trip = d_me[reachable_nearest(g, d_me, post)] / speed
                     trip = trip if np.isfinite(trip) else 0.0
                     s["point"], s["until"], s["posted"] = post, view.step + int(trip) + self.knobs["handover_post_wait"], True

@@ -108,6 +108,7 @@ DEFAULTS = {
     # baseline stays MTARE's. Measured as the fairness control of the ir2 rule (session 30, hybrid
     # seeds 0, 2-5, 500 maps): at 60, 99.4 % / 1184.3 against 99.2 % / 1190.7, -6.4 +- 2.9 cells.
     "ambush_post_age": 0,
+    "ambush_post_region": "map",  # as the ir2 planner's handover_post_region: "map" or "unseen"
     # -- cohesion (not in MTARE; off = 0): viewpoints far from every teammate score less, so a team
     # stays loosely together and meets sooner. A teacher option for the learnt policy; the baseline
     # runs without it. Hybrid, 100 maps of eval seed 0 (D): off 1173, radius 120 / length 120:
@@ -253,6 +254,11 @@ class PursuitPlanner(GraphPlanner):
     def __init__(self, *args, **kwargs):
         super().__init__(*args, **kwargs)
         self.knobs = check_params(self.name, self.params, self.DEFAULTS)
+        if self.knobs["ambush_post_region"] not in ("map", "unseen"):
+            from ir2swarm.config import ConfigError
+
+            raise ConfigError("planner.ambush_post_region: expected map or unseen, got "
+                              f"{self.knobs['ambush_post_region']!r}")
         self.goal: tuple[int, int] | None = None
         self.mode = EXPLORE
         self.pursuit: dict | None = None  # {"k", "phase", "steps", "rec_step", "path", "idx"}
@@ -574,7 +580,8 @@ class PursuitPlanner(GraphPlanner):
         k_ = self.knobs
         rec = view.teammates[k]
         if self.post_stale(view, k):
-            post = search_post(view.belief.grid == FREE, view.n_robots, self.robot_id, k)
+            post = search_post(self.post_free(view, k, self.knobs["ambush_post_region"]), view.n_robots,
+                               self.robot_id, k)
             return np.asarray(post, float), 2 ** 62  # wait there for news
         chain, last_route, cum, progress, speed_k = extended_chain(rec, view.step, self.speed(view), k_["ambush_pace"])
         t_k = (cum - progress) / speed_k  # steps from now until k is expected there
@@ -606,6 +613,8 @@ class PursuitPlanner(GraphPlanner):
             self.last_shared = self._outgoing  # linked at the end of the last step: they got that record
         here = (int(view.position[0]), int(view.position[1]))
         self.refresh(view)
+        if self.knobs["ambush_post_age"] > 0:
+            self.note_links(view)
         self.drop_blocked_edge(here)
         g = self.graph.combined
         if len(g) == 0:
