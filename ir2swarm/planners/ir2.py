@@ -117,10 +117,12 @@ DEFAULTS = {
     "handover_post_age": 60,
     "handover_post_wait": 30,
     # Which free cells the posts cut: "map", all of the (complete) map; "unseen", those the lost
-    # teammate had not seen when it was last linked to this robot (`GraphPlanner.post_free`).
-    # Session 32: in the long splits (100+ steps alone) of hybrid eval maps the union of the maps
-    # was complete 60-110 steps before the lone robot was found, mostly while it explored alone
-    # what its team knew; it must pass every part of its unseen region, not of the whole map.
+    # teammate had not seen when it was last linked to this robot (`GraphPlanner.post_free`): it
+    # must still explore them. Session 32: in hybrid episodes with a robot alone for 100+ steps,
+    # the union of the maps was complete 75 steps (mean) before the lone robot was found. Against
+    # "map", 800 hybrid maps (seeds 0, 2-8): unseen -2.0 +- 1.6 cells, with age 30 -4.8 +- 2.7,
+    # both one failure more (795 against 796); corridor seeds 0, 2-4: unseen -0.4 +- 1.6. A lone
+    # robot long away has explored much of its unseen region already (posts there then bunch).
     "handover_post_region": "map",
     # Commit when stuck (0 = off): a robot whose map grew by less than `commit_gain` of the map
     # area over its last `commit_after` decisions while its graph still has utility drives to the
