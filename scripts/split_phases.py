@@ -6,7 +6,7 @@ import json, sys
 import numpy as np
 from ir2swarm.belief import FREE
 from ir2swarm.config import load_config
-from ir2swarm.eval.episode import run_episode
+from ir2swarm.eval.episode import run_episode, splits
 from ir2swarm.eval.harness import episode_seed
 from ir2swarm.maps import generate
 
@@ -18,27 +18,17 @@ for tok in toks:
     seed, index = map(int, tok.split(":"))
     es = episode_seed(seed, index)
     gt = generate(cfg.eval.kind, es)
-    L, U, E, P = [], [], [], []
+    L, U, E = [], [], []
     def on_step(sim, info):
         solo = {c[0] for c in info.components if len(c) == 1}
         L.append([i not in solo for i in range(len(sim.robots))])
         grids = [r.belief.grid == FREE for r in sim.robots]
         U.append(float(np.logical_or.reduce(grids).sum() / gt.free_count))
-        E.append(list(info.explored)); P.append([r.position[:2].astype(float).tolist() for r in sim.robots])
+        E.append(list(info.explored))
     res = run_episode(gt, planner, cfg, es, on_step=on_step)
     L = np.array(L); U = np.array(U); E = np.array(E)
-    best = None
-    for i in range(L.shape[1]):
-        t = 1
-        while t < len(L):
-            if L[t - 1, i] and not L[t, i]:
-                end = t
-                while end < len(L) and not L[end, i]:
-                    end += 1
-                if end - t >= MIN and (best is None or end - t > best[2] - best[1]):
-                    best = (i, t, end)
-                t = end
-            t += 1
+    long = [sp for sp in splits(L) if sp[2] - sp[1] >= MIN]
+    best = max(long, key=lambda sp: sp[2] - sp[1]) if long else None
     if best is None:
         print(tok, "no long split", flush=True); continue
     i, t0, t1 = best

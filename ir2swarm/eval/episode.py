@@ -104,13 +104,12 @@ def alone_steps(alone: list[int], components: list[list[int]]) -> list[int]:
     return [a + 1 if i in solo else 0 for i, a in enumerate(alone)]
 
 
-def split_windows(linked: np.ndarray, long_steps: int, window: int) -> np.ndarray:
-    """[steps, n] bool from per-step link flags `linked` ([steps, n]: robot has a teammate in its
-    component): True on the `window` steps before each step where a robot loses its last link and
-    stays unlinked for `long_steps` or more (to the episode's end counts). The decisions that start
-    a long split, found in hindsight (DAgger weights them, `bc.split_weight`)."""
+def splits(linked: np.ndarray) -> list[tuple[int, int, int]]:
+    """(robot, start, end) of every split in per-step link flags `linked` ([steps, n]: robot has a
+    teammate in its component): the robot is linked at step start - 1 and unlinked from start to
+    end - 1 (end = len(linked) when it stays so to the episode's end)."""
     linked = np.asarray(linked, bool)
-    out = np.zeros_like(linked)
+    out = []
     for i in range(linked.shape[1]):
         t = 1
         while t < len(linked):
@@ -118,8 +117,19 @@ def split_windows(linked: np.ndarray, long_steps: int, window: int) -> np.ndarra
                 end = t
                 while end < len(linked) and not linked[end, i]:
                     end += 1
-                if end - t >= long_steps:
-                    out[max(0, t - window):t, i] = True
+                out.append((i, t, end))
                 t = end
             t += 1
+    return out
+
+
+def split_windows(linked: np.ndarray, long_steps: int, window: int) -> np.ndarray:
+    """[steps, n] bool from per-step link flags `linked`: True on the `window` steps before each
+    step where a robot loses its last link and stays unlinked for `long_steps` or more (to the
+    episode's end counts; `splits`). The decisions that start a long split, found in hindsight
+    (DAgger weights them, `bc.split_weight`)."""
+    out = np.zeros_like(np.asarray(linked, bool))
+    for i, start, end in splits(linked):
+        if end - start >= long_steps:
+            out[max(0, start - window):start, i] = True
     return out
