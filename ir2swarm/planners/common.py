@@ -86,6 +86,15 @@ class GraphPlanner(Planner):
             for k in view.connected:
                 self.known_at_link[k] = free
 
+    @staticmethod
+    def check_post_region(knob: str, region: str) -> str:
+        """A search-post region knob's value ("map" or "unseen", see `post_free`), or ConfigError."""
+        if region not in ("map", "unseen"):
+            from ir2swarm.config import ConfigError
+
+            raise ConfigError(f"planner.{knob}: expected map or unseen, got {region!r}")
+        return region
+
     def post_free(self, view: RobotView, k: int, region: str) -> np.ndarray:
         """The free cells to cut into search posts for lost teammate k: region "map", all of ours;
         "unseen", those it had not seen when last linked to us (`note_links`), which it must

@@ -187,9 +187,7 @@ class IR2Planner(GraphPlanner):
             raise ConfigError(f"planner.map_surplus: expected model, on or off, got {self.knobs['map_surplus']!r}")
         if self.knobs["backtrack"] not in ("open", "once", "closed"):
             raise ConfigError(f"planner.backtrack: expected open, once or closed, got {self.knobs['backtrack']!r}")
-        if self.knobs["handover_post_region"] not in ("map", "unseen"):
-            raise ConfigError("planner.handover_post_region: expected map or unseen, got "
-                              f"{self.knobs['handover_post_region']!r}")
+        self.check_post_region("handover_post_region", self.knobs["handover_post_region"])
         if not self.knobs["temperature"] > 0:
             raise ConfigError(f"planner.temperature: must be > 0, got {self.knobs['temperature']!r}")
         self._policy = policy  # injected by training; else loaded lazily from the model file
@@ -253,7 +251,7 @@ class IR2Planner(GraphPlanner):
         goal = self.goal if own_goal is False else own_goal
         obs = keeper.observation(view, self.obs_params, map_surplus=self.map_surplus, own_goal=goal,
                                  allocated=self.reads_allocated)
-        if self.knobs["handover_post_age"] > 0:
+        if self.knobs["handover_post_age"] > 0 and self.knobs["handover_post_region"] == "unseen":
             self.note_links(view)
         hand = self.handover_slot(g, obs, view)
         commit = self.commit_slot(g, obs, view)  # every decision: it keeps the windows its test reads

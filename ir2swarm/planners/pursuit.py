@@ -254,11 +254,7 @@ class PursuitPlanner(GraphPlanner):
     def __init__(self, *args, **kwargs):
         super().__init__(*args, **kwargs)
         self.knobs = check_params(self.name, self.params, self.DEFAULTS)
-        if self.knobs["ambush_post_region"] not in ("map", "unseen"):
-            from ir2swarm.config import ConfigError
-
-            raise ConfigError("planner.ambush_post_region: expected map or unseen, got "
-                              f"{self.knobs['ambush_post_region']!r}")
+        self.check_post_region("ambush_post_region", self.knobs["ambush_post_region"])
         self.goal: tuple[int, int] | None = None
         self.mode = EXPLORE
         self.pursuit: dict | None = None  # {"k", "phase", "steps", "rec_step", "path", "idx"}
@@ -613,7 +609,7 @@ class PursuitPlanner(GraphPlanner):
             self.last_shared = self._outgoing  # linked at the end of the last step: they got that record
         here = (int(view.position[0]), int(view.position[1]))
         self.refresh(view)
-        if self.knobs["ambush_post_age"] > 0:
+        if self.knobs["ambush_post_age"] > 0 and self.knobs["ambush_post_region"] == "unseen":
             self.note_links(view)
         self.drop_blocked_edge(here)
         g = self.graph.combined
