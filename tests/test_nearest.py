@@ -265,6 +265,58 @@ def test_search_posts_cut_the_free_space_the_same_way_for_everybody():
         search_posts(np.zeros((10, 10), bool), 2)
 
 
+def test_coverage_posts_stand_where_they_overlook_the_most_corridor():
+    """`coverage_posts`: walls stop the signal, so the post that sees the most free space in line
+    of sight is the junction of a cross, not the centre of the free space; a wall between two
+    cells hides one from the other."""
+    from ir2swarm.planners.common import coverage_posts, search_posts
+
+    free = np.zeros((200, 300), bool)
+    free[95:106, :] = True  # a long east-west corridor
+    free[:, 45:56] = True  # crossed by a north-south one near its west end
+    (x, y), = coverage_posts(free, 1, 100.0)
+    assert free[y, x] and abs(x - 50) <= 10 and abs(y - 100) <= 10
+    (cx, _), = search_posts(free, 1)
+    assert cx > 100  # the centre of the free space lies far down the long corridor
+    posts = coverage_posts(free, 3, 100.0)
+    assert posts.shape == (3, 2) and free[posts[:, 1], posts[:, 0]].all() and len({tuple(q) for q in posts}) == 3
+    assert np.array_equal(coverage_posts(free.copy(), 3, 100.0), posts)  # the same on every robot
+    # two rooms, the west one larger, with a wall between: one post in each
+    rooms = np.zeros((100, 200), bool)
+    rooms[10:90, 5:110] = rooms[10:90, 120:195] = True
+    posts = coverage_posts(rooms, 2, 300.0)
+    assert sorted(int(q[0] >= 115) for q in posts) == [0, 1]
+    with pytest.raises(ValueError):
+        coverage_posts(np.zeros((10, 10), bool), 2, 50.0)
+
+
+@pytest.mark.parametrize("planner", ["ir2", "pursuit"])
+def test_posts_can_stand_where_they_see_the_most(planner):
+    """`handover_post_cover` / `ambush_post_cover` R > 0: a finished robot waits for a lost teammate
+    at its own one of the coverage posts (`coverage_posts` within R cells), not at a region centre."""
+    from ir2swarm.belief import FREE
+    from ir2swarm.config import ConfigError
+    from ir2swarm.planners.common import coverage_posts, search_posts
+    from ir2swarm.sim import TeammateRecord
+
+    b = corridor_belief(known_to=399)
+    b.observe(np.arange(9, 18), np.full(9, 399), np.ones(9, bool))  # nothing left to explore
+    knob = {"ir2": "handover_post", "pursuit": "ambush_post"}[planner]
+    extra = {"checkpoint": "unused", "map_surplus": "off"} if planner == "ir2" else {}
+    intent = {"heading": None, "frontier": [[200, 13]], "goal": None}
+    free = b.grid == FREE
+    for cover, expect in ((0.0, search_posts(free, 2)), (60.0, coverage_posts(free, 2, 60.0))):
+        p = make_planner(planner, 2, 3, b.shape, {**extra, f"{knob}_age": 40, f"{knob}_cover": cover})
+        view = RobotView(2, 3, 60, np.array([160, 13]), b, {1: TeammateRecord(np.array([390, 13]), 5, 0, intent)},
+                         [], distance=600.0)
+        (p.prepare if planner == "ir2" else p.decide)(view)
+        point = p._handed[1]["point"] if planner == "ir2" else p.pursuit["point"]
+        assert tuple(int(c) for c in point) == tuple(expect[1])  # robot 2: the second of the others (0, 2)
+    assert not np.array_equal(search_posts(free, 2), coverage_posts(free, 2, 60.0))
+    with pytest.raises(ConfigError):
+        make_planner(planner, 0, 3, b.shape, {**extra, f"{knob}_cover": -1.0})
+
+
 @pytest.mark.parametrize("post_age", [0, 40])
 def test_ir2_handover_waits_at_its_own_post_for_a_teammate_with_stale_news(post_age):
     """`handover_post_age`: finished robots out of contact with each other plan on the same stale

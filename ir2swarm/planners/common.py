@@ -95,6 +95,15 @@ class GraphPlanner(Planner):
             raise ConfigError(f"planner.{knob}: expected map or unseen, got {region!r}")
         return region
 
+    @staticmethod
+    def check_post_cover(knob: str, radius: float) -> float:
+        """A search-post coverage radius (0: region centres, see `search_post`), or ConfigError."""
+        if not (np.isfinite(radius) and radius >= 0):
+            from ir2swarm.config import ConfigError
+
+            raise ConfigError(f"planner.{knob}: expected a radius >= 0 in cells, got {radius!r}")
+        return radius
+
     def post_free(self, view: RobotView, k: int, region: str) -> np.ndarray:
         """The free cells to cut into search posts for lost teammate k: region "map", all of ours;
         "unseen", those it had not seen when last linked to us (`note_links`), which it must
@@ -344,10 +353,43 @@ def search_posts(free: np.ndarray, parts: int, stride: int = 8, iterations: int 
     return posts[np.lexsort((posts[:, 1], posts[:, 0]))]
 
 
-def search_post(free: np.ndarray, n_robots: int, robot_id: int, lost: int) -> tuple[int, int]:
+def coverage_posts(free: np.ndarray, parts: int, radius: float, samples: int = 1500) -> np.ndarray:
+    """[parts, 2] free cells (x, y) that together see the most free space: greedy maximum
+    coverage, where a post covers the free samples in line of sight within `radius` cells (the
+    link model's reach: walls stop the signal), ordered by x then y like `search_posts`. A lone
+    robot re-exploring the map is linked once it comes into view of any post, so posts at
+    junctions that overlook several corridors catch it sooner than region centres inside rooms.
+    Free cells are sampled on a square grid of about `samples` points; deterministic."""
+    from ir2swarm.comms.models import segment_obstacle_split
+
+    stride = max(4, int(np.ceil(np.sqrt(free.sum() / max(samples, 1)))))
+    ys, xs = np.nonzero(free[stride // 2::stride, stride // 2::stride])
+    pts = np.stack([xs, ys], axis=1) * stride + stride // 2
+    if len(pts) == 0:
+        raise ValueError("coverage_posts: the map has no free cell")
+    parts = max(1, min(parts, len(pts)))
+    d2 = ((pts[:, None, :] - pts[None, :, :]) ** 2).sum(-1)
+    i, j = np.nonzero(np.triu(d2 <= radius * radius, 1))
+    d_obs, _ = segment_obstacle_split(free, pts[i].astype(float), pts[j].astype(float))
+    seen = d_obs == 0
+    cover = np.eye(len(pts), dtype=bool)
+    cover[i[seen], j[seen]] = cover[j[seen], i[seen]] = True
+    covered = np.zeros(len(pts), dtype=bool)
+    chosen = []
+    for _ in range(parts):
+        gain = (cover & ~covered[None, :]).sum(1)
+        best = int(np.argmax(gain))  # ties: the first sample (row-major), the same on every robot
+        chosen.append(best)
+        covered |= cover[best]
+    posts = pts[chosen].astype(int)
+    return posts[np.lexsort((posts[:, 1], posts[:, 0]))]
+
+
+def search_post(free: np.ndarray, n_robots: int, robot_id: int, lost: int, cover: float = 0.0) -> tuple[int, int]:
     """Where robot `robot_id` waits for teammate `lost`, whose news is stale: the post of its own
-    region (`search_posts`, one region per robot but `lost`, by id)."""
+    region (`search_posts`, one region per robot but `lost`, by id), or with `cover` > 0 its own
+    of the posts that see the most of the map within that many cells (`coverage_posts`)."""
     others = [i for i in range(n_robots) if i != lost]
-    posts = search_posts(free, len(others))
+    posts = coverage_posts(free, len(others), cover) if cover > 0 else search_posts(free, len(others))
     x, y = posts[others.index(robot_id) % len(posts)]
     return int(x), int(y)

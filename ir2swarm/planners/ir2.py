@@ -124,6 +124,11 @@ DEFAULTS = {
     # both one failure more (795 against 796); corridor seeds 0, 2-4: unseen -0.4 +- 1.6. A lone
     # robot long away has explored much of its unseen region already (posts there then bunch).
     "handover_post_region": "map",
+    # Where in its region a post stands: 0, the region's centre (k-means, `search_posts`); R > 0,
+    # the n - 1 cells that together overlook the most free space within R cells in line of sight
+    # (`coverage_posts`): walls stop the signal, so a post in a room sees the room only, and one at
+    # a junction sees the corridors a lone robot must drive.
+    "handover_post_cover": 0.0,
     # Commit when stuck (0 = off): a robot whose map grew by less than `commit_gain` of the map
     # area over its last `commit_after` decisions while its graph still has utility drives to the
     # nearest node with utility (by path) that it has not stood on (session 30; before, any)
@@ -188,6 +193,7 @@ class IR2Planner(GraphPlanner):
         if self.knobs["backtrack"] not in ("open", "once", "closed"):
             raise ConfigError(f"planner.backtrack: expected open, once or closed, got {self.knobs['backtrack']!r}")
         self.check_post_region("handover_post_region", self.knobs["handover_post_region"])
+        self.check_post_cover("handover_post_cover", self.knobs["handover_post_cover"])
         if not self.knobs["temperature"] > 0:
             raise ConfigError(f"planner.temperature: must be > 0, got {self.knobs['temperature']!r}")
         self._policy = policy  # injected by training; else loaded lazily from the model file
@@ -364,7 +370,7 @@ class IR2Planner(GraphPlanner):
             for _ in range(4):
                 if s["point"] is None and self.stale(view, k) and not s.get("posted"):  # wait at our post
                     post = search_post(self.post_free(view, k, self.knobs["handover_post_region"]),
-                                       view.n_robots, self.robot_id, k)
+                                       view.n_robots, self.robot_id, k, self.knobs["handover_post_cover"])
                     trip = d_me[reachable_nearest(g, d_me, post)] / speed
                     trip = trip if np.isfinite(trip) else 0.0
                     s["point"], s["until"], s["posted"] = post, view.step + int(trip) + self.knobs["handover_post_wait"], True

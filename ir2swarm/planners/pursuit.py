@@ -109,6 +109,7 @@ DEFAULTS = {
     # seeds 0, 2-5, 500 maps): at 60, 99.4 % / 1184.3 against 99.2 % / 1190.7, -6.4 +- 2.9 cells.
     "ambush_post_age": 0,
     "ambush_post_region": "map",  # as the ir2 planner's handover_post_region: "map" or "unseen"
+    "ambush_post_cover": 0.0,  # as the ir2 planner's handover_post_cover: 0 region centres, R > 0 coverage
     # -- cohesion (not in MTARE; off = 0): viewpoints far from every teammate score less, so a team
     # stays loosely together and meets sooner. A teacher option for the learnt policy; the baseline
     # runs without it. Hybrid, 100 maps of eval seed 0 (D): off 1173, radius 120 / length 120:
@@ -255,6 +256,7 @@ class PursuitPlanner(GraphPlanner):
         super().__init__(*args, **kwargs)
         self.knobs = check_params(self.name, self.params, self.DEFAULTS)
         self.check_post_region("ambush_post_region", self.knobs["ambush_post_region"])
+        self.check_post_cover("ambush_post_cover", self.knobs["ambush_post_cover"])
         self.goal: tuple[int, int] | None = None
         self.mode = EXPLORE
         self.pursuit: dict | None = None  # {"k", "phase", "steps", "rec_step", "path", "idx"}
@@ -577,7 +579,7 @@ class PursuitPlanner(GraphPlanner):
         rec = view.teammates[k]
         if self.post_stale(view, k):
             post = search_post(self.post_free(view, k, self.knobs["ambush_post_region"]), view.n_robots,
-                               self.robot_id, k)
+                               self.robot_id, k, self.knobs["ambush_post_cover"])
             return np.asarray(post, float), 2 ** 62  # wait there for news
         chain, last_route, cum, progress, speed_k = extended_chain(rec, view.step, self.speed(view), k_["ambush_pace"])
         t_k = (cum - progress) / speed_k  # steps from now until k is expected there
