@@ -317,45 +317,6 @@ def test_posts_can_stand_where_they_see_the_most(planner):
         make_planner(planner, 0, 3, b.shape, {**extra, f"{knob}_cover": -1.0})
 
 
-def test_ir2_robot_that_finished_alone_goes_round_the_posts_where_the_others_wait_for_it():
-    """`handover_seek_posts`: robot 1, alone, map complete, every teammate's news stale, is the one
-    the others wait for at their posts (`search_post(map, n, i, 1)`); it visits those, nearest first,
-    instead of waiting at a post of its own. Not while linked, nor while some teammate's news is fresh."""
-    from ir2swarm.belief import FREE
-    from ir2swarm.planners.common import search_post
-    from ir2swarm.sim import TeammateRecord
-
-    b = corridor_belief(known_to=399)
-    b.observe(np.arange(9, 18), np.full(9, 399), np.ones(9, bool))  # nothing left to explore
-    free = b.grid == FREE
-    west, east = search_post(free, 3, 0, 1), search_post(free, 3, 2, 1)
-    assert west[0] < 200 < east[0]
-    intent = {"heading": None, "frontier": [], "goal": None}
-
-    def mates(step0, step2):
-        return {0: TeammateRecord(np.array([50, 13]), step0, 0, intent), 2: TeammateRecord(np.array([350, 13]), step2, 0, intent)}
-
-    def heads_to(p, at, records, linked=()):
-        prep = p.prepare(RobotView(1, 3, 60, np.array(at), b, records, list(linked), distance=600.0))
-        return prep.graph.xy[prep.obs.neighbor_indices[prep.handover_slot]] if prep.handover_slot > 0 else None
-
-    p = make_planner("ir2", 1, 3, b.shape, {"checkpoint": "unused", "map_surplus": "off", "handover_post_age": 40,
-                                             "handover_seek_posts": True})
-    x = heads_to(p, (160, 13), mates(5, 5))
-    assert x is not None and x[0] < 160  # toward the nearer post, robot 0's in the west
-    x = heads_to(p, west, mates(5, 5))  # there: on to robot 2's in the east
-    assert x is not None and x[0] > west[0] and p._seek["tried"] == [west]
-    # without the knob it walks to a post of its own for its nearest owed teammate instead
-    q = make_planner("ir2", 1, 3, b.shape, {"checkpoint": "unused", "map_surplus": "off", "handover_post_age": 40})
-    heads_to(q, (160, 13), mates(5, 5))
-    assert q._seek is None and q._handed[0]["point"] == search_post(free, 3, 1, 0)
-    # robot 2 heard at step 50: not every teammate's news is stale, so no round of the posts
-    p = make_planner("ir2", 1, 3, b.shape, {"checkpoint": "unused", "map_surplus": "off", "handover_post_age": 40,
-                                             "handover_seek_posts": True})
-    heads_to(p, (160, 13), mates(5, 50))
-    assert p._seek is None
-
-
 @pytest.mark.parametrize("post_age", [0, 40])
 def test_ir2_handover_waits_at_its_own_post_for_a_teammate_with_stale_news(post_age):
     """`handover_post_age`: finished robots out of contact with each other plan on the same stale

@@ -129,9 +129,6 @@ DEFAULTS = {
     # (`coverage_posts`): walls stop the signal, so a post in a room sees the room only, and one at
     # a junction sees the corridors a lone robot must drive.
     "handover_post_cover": 0.0,
-    # Whether a robot that finished alone, with every teammate's news stale, goes round the posts
-    # where they wait for it (`seek_node`) instead of waiting at a post of its own.
-    "handover_seek_posts": False,
     # Commit when stuck (0 = off): a robot whose map grew by less than `commit_gain` of the map
     # area over its last `commit_after` decisions while its graph still has utility drives to the
     # nearest node with utility (by path) that it has not stood on (session 30; before, any)
@@ -208,7 +205,6 @@ class IR2Planner(GraphPlanner):
         self._handed: dict[int, dict] = {}
         self.handover_to: int | None = None  # the teammate this robot goes to meet (shared as intent["handover"])
         self._explored: list[int] = []  # own map's free cells at each decision (`commit_after`)
-        self._seek: dict | None = None  # posts where teammates wait for this robot, and those tried (`seek_node`)
         self._alone = 0  # decisions since this robot was last linked to a teammate (`commit_alone`)
 
     @property
@@ -356,9 +352,6 @@ class IR2Planner(GraphPlanner):
             return -1
         cur = int(obs.current_index)
         d_me, _ = g.dijkstra(cur)
-        seek = self.seek_node(g, d_me, view, cur)
-        if seek is not None:
-            return slot_toward(g, obs, seek)
         near = 0.5 * self.graph.params.node_spacing
         speed = view.distance / view.step if view.step > 0 and view.distance > 0 else 10.0  # cells per step
 
@@ -400,35 +393,6 @@ class IR2Planner(GraphPlanner):
             return -1
         self.handover_to = best[2]
         return 0 if best[1] == cur else slot_toward(g, obs, best[1])
-
-    def seek_node(self, g: CombinedGraph, d_me: np.ndarray, view: RobotView, cur: int) -> int | None:
-        """The node toward the nearest post where teammates would wait for this robot
-        (`handover_seek_posts`), or None: off, linked, or some teammate's news not stale. Robots
-        with a complete map that lost one teammate each wait at their own post for it
-        (`search_post`); a robot that has finished alone is that teammate, and waiting at a post
-        of its own (as for a teammate lost to it) meets nobody. Its map is theirs (complete), so it
-        computes the same posts, and visits them nearest first, round again once all are tried."""
-        if not self.knobs["handover_seek_posts"] or view.connected or not self.believed:
-            return None
-        if not all(self.stale(view, k) for k in self.believed):
-            self._seek = None
-            return None
-        if self._seek is None:
-            free = view.belief.grid == FREE
-            self._seek = {"posts": [search_post(free, view.n_robots, i, self.robot_id, self.knobs["handover_post_cover"])
-                                    for i in range(view.n_robots) if i != self.robot_id], "tried": []}
-        posts, tried = self._seek["posts"], self._seek["tried"]
-        for _ in range(len(posts) + 1):
-            left = [p for p in posts if p not in tried]
-            if not left:
-                tried.clear()
-                continue
-            nodes = [reachable_nearest(g, d_me, p) for p in left]
-            j = int(np.argmin(d_me[nodes]))
-            if nodes[j] != cur and np.isfinite(d_me[nodes[j]]):
-                return nodes[j]
-            tried.append(left[j])  # there (or no way there): nobody waits any more, on to the next
-        return None
 
     def stale(self, view: RobotView, k: int) -> bool:
         """Whether the news of teammate k is too old to predict its way (`handover_post_age`), and
