@@ -281,6 +281,11 @@ def test_coverage_posts_stand_where_they_overlook_the_most_corridor():
     posts = coverage_posts(free, 3, 100.0)
     assert posts.shape == (3, 2) and free[posts[:, 1], posts[:, 0]].all() and len({tuple(q) for q in posts}) == 3
     assert np.array_equal(coverage_posts(free.copy(), 3, 100.0), posts)  # the same on every robot
+    # overlooking part of the map only (a region a lost teammate must still explore): the post
+    # may stand outside it, but sees it
+    east = free & (np.arange(300) >= 200)[None, :]
+    (x, _), = coverage_posts(free, 1, 100.0, targets=east)
+    assert x >= 100 and not np.array_equal(coverage_posts(free, 1, 100.0, targets=east), coverage_posts(free, 1, 100.0))
     # two rooms, the west one larger, with a wall between: one post in each
     rooms = np.zeros((100, 200), bool)
     rooms[10:90, 5:110] = rooms[10:90, 120:195] = True

@@ -353,13 +353,15 @@ def search_posts(free: np.ndarray, parts: int, stride: int = 8, iterations: int 
     return posts[np.lexsort((posts[:, 1], posts[:, 0]))]
 
 
-def coverage_posts(free: np.ndarray, parts: int, radius: float, samples: int = 1500) -> np.ndarray:
-    """[parts, 2] free cells (x, y) that together see the most free space: greedy maximum
-    coverage, where a post covers the free samples in line of sight within `radius` cells (the
-    link model's reach: walls stop the signal), ordered by x then y like `search_posts`. A lone
-    robot re-exploring the map is linked once it comes into view of any post, so posts at
-    junctions that overlook several corridors catch it sooner than region centres inside rooms.
-    Free cells are sampled on a square grid of about `samples` points; deterministic."""
+def coverage_posts(free: np.ndarray, parts: int, radius: float, targets: np.ndarray | None = None,
+                   samples: int = 1500) -> np.ndarray:
+    """[parts, 2] free cells (x, y) that together see the most of `targets` (default: all free
+    space): greedy maximum coverage, where a post covers the target samples in line of sight
+    through `free` within `radius` cells (the link model's reach: walls stop the signal), ordered
+    by x then y like `search_posts`. A lone robot re-exploring the map is linked once it comes into
+    view of any post, so posts at junctions that overlook several corridors catch it sooner than
+    region centres inside rooms. Free cells are sampled on a square grid of about `samples`
+    points; deterministic."""
     from ir2swarm.comms.models import segment_obstacle_split
 
     stride = max(4, int(np.ceil(np.sqrt(free.sum() / max(samples, 1)))))
@@ -374,7 +376,7 @@ def coverage_posts(free: np.ndarray, parts: int, radius: float, samples: int = 1
     seen = d_obs == 0
     cover = np.eye(len(pts), dtype=bool)
     cover[i[seen], j[seen]] = cover[j[seen], i[seen]] = True
-    covered = np.zeros(len(pts), dtype=bool)
+    covered = np.zeros(len(pts), dtype=bool) if targets is None else ~targets[pts[:, 1], pts[:, 0]]
     chosen = []
     for _ in range(parts):
         gain = (cover & ~covered[None, :]).sum(1)
@@ -385,11 +387,16 @@ def coverage_posts(free: np.ndarray, parts: int, radius: float, samples: int = 1
     return posts[np.lexsort((posts[:, 1], posts[:, 0]))]
 
 
-def search_post(free: np.ndarray, n_robots: int, robot_id: int, lost: int, cover: float = 0.0) -> tuple[int, int]:
+def search_post(free: np.ndarray, n_robots: int, robot_id: int, lost: int, cover: float = 0.0,
+                region: np.ndarray | None = None) -> tuple[int, int]:
     """Where robot `robot_id` waits for teammate `lost`, whose news is stale: the post of its own
-    region (`search_posts`, one region per robot but `lost`, by id), or with `cover` > 0 its own
-    of the posts that see the most of the map within that many cells (`coverage_posts`)."""
+    part of `region` (default: all of `free`; `search_posts`, one part per robot but `lost`, by
+    id), or with `cover` > 0 its own of the free cells that together see the most of `region`
+    within that many cells (`coverage_posts`)."""
     others = [i for i in range(n_robots) if i != lost]
-    posts = coverage_posts(free, len(others), cover) if cover > 0 else search_posts(free, len(others))
+    if cover > 0:
+        posts = coverage_posts(free, len(others), cover, region)
+    else:
+        posts = search_posts(free if region is None else region, len(others))
     x, y = posts[others.index(robot_id) % len(posts)]
     return int(x), int(y)

@@ -363,8 +363,9 @@ class IR2Planner(GraphPlanner):
                 s = self._handed[k] = {"step": rec.step, "tried": [], "point": None, "until": 0}
             for _ in range(4):
                 if s["point"] is None and self.stale(view, k) and not s.get("posted"):  # wait at our post
-                    post = search_post(self.post_free(view, k, self.knobs["handover_post_region"]),
-                                       view.n_robots, self.robot_id, k, self.knobs["handover_post_cover"])
+                    post = search_post(view.belief.grid == FREE, view.n_robots, self.robot_id, k,
+                                       self.knobs["handover_post_cover"],
+                                       self.post_free(view, k, self.knobs["handover_post_region"]))
                     trip = d_me[reachable_nearest(g, d_me, post)] / speed
                     trip = trip if np.isfinite(trip) else 0.0
                     s["point"], s["until"], s["posted"] = post, view.step + int(trip) + self.knobs["handover_post_wait"], True

@@ -578,8 +578,8 @@ class PursuitPlanner(GraphPlanner):
         k_ = self.knobs
         rec = view.teammates[k]
         if self.post_stale(view, k):
-            post = search_post(self.post_free(view, k, self.knobs["ambush_post_region"]), view.n_robots,
-                               self.robot_id, k, self.knobs["ambush_post_cover"])
+            post = search_post(view.belief.grid == FREE, view.n_robots, self.robot_id, k,
+                               self.knobs["ambush_post_cover"], self.post_free(view, k, self.knobs["ambush_post_region"]))
             return np.asarray(post, float), 2 ** 62  # wait there for news
         chain, last_route, cum, progress, speed_k = extended_chain(rec, view.step, self.speed(view), k_["ambush_pace"])
         t_k = (cum - progress) / speed_k  # steps from now until k is expected there
