@@ -127,7 +127,10 @@ DEFAULTS = {
     # Where in its region a post stands: 0, the region's centre (k-means, `search_posts`); R > 0,
     # the n - 1 cells that together overlook the most free space within R cells in line of sight
     # (`coverage_posts`): walls stop the signal, so a post in a room sees the room only, and one at
-    # a junction sees the corridors a lone robot must drive.
+    # a junction sees the corridors a lone robot must drive. Session 33, R = 100 against 0: 800
+    # hybrid maps (seeds 0, 2-8) -0.2 +- 1.2 cells, with a 60-step wait -0.9 +- 1.3 (798 against
+    # 796 successes); corridor seeds 0, 2-4 with the 60-step wait -1.1 +- 3.1. The posts see half
+    # as much again of the map and the lone robot is found no sooner, so it stays off.
     "handover_post_cover": 0.0,
     # Commit when stuck (0 = off): a robot whose map grew by less than `commit_gain` of the map
     # area over its last `commit_after` decisions while its graph still has utility drives to the
