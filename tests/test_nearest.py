@@ -463,6 +463,63 @@ def test_ir2_commits_only_when_alone_and_never_to_a_node_it_stood_on():
     assert prep.commit_slot == -1 and (prep.graph.utility > 0).any()
 
 
+def test_ir2_comes_back_to_where_it_was_last_linked_after_long_alone():
+    """`return_after`, `return_to: contact`: a robot alone for that many decisions, with utility
+    left (frontier at the east end), drives back west to where it stood at its last link, waits
+    there `return_wait` decisions, then the policy decides again; a link resets the count, and a
+    trip longer than `return_reach` is not taken."""
+    b = corridor_belief(known_to=380)
+    knobs = {"checkpoint": "unused", "map_surplus": "off", "return_after": 3, "return_wait": 2, "return_to": "contact"}
+    p = make_planner("ir2", 0, 2, b.shape, knobs)
+    assert p.prepare(RobotView(0, 2, 1, np.array([100, 13]), b, {}, [1])).return_slot == -1  # linked here
+    far = RobotView(0, 2, 2, np.array([300, 13]), b, {}, [])
+    for _ in range(2):
+        assert p.prepare(far).return_slot == -1  # alone for fewer than 3 decisions
+    prep = p.prepare(far)
+    assert prep.return_slot > 0 and prep.graph.xy[prep.obs.neighbor_indices[prep.return_slot], 0] < 300  # west
+    assert sorted(p.closed_slots(prep) + [prep.return_slot]) == list(np.flatnonzero(prep.obs.neighbor_mask))
+    back = RobotView(0, 2, 5, np.array([100, 13]), b, {}, [])
+    assert [p.prepare(back).return_slot for _ in range(3)] == [0, 0, -1]  # waits 2, then explores on
+    assert p.prepare(far).return_slot == -1  # not again before 3 more decisions alone
+    short = make_planner("ir2", 0, 2, b.shape, {**knobs, "return_reach": 100.0})
+    short.prepare(RobotView(0, 2, 1, np.array([100, 13]), b, {}, [1]))
+    assert [short.prepare(far).return_slot for _ in range(4)] == [-1] * 4  # 200 cells back: too far
+
+
+def test_ir2_comes_back_only_when_what_is_left_is_what_the_team_knew():
+    """`return_old_radius`: the trip waits until every node with utility lies near a frontier point
+    a teammate shared when last heard: with the corridor's east end (x=380) the only frontier and
+    teammate 1 having shared a point there, the robot comes back; with its shared point far from
+    it (the frontier the robot found alone), it explores on."""
+    b = corridor_belief(known_to=380)
+    knobs = {"checkpoint": "unused", "map_surplus": "off", "return_after": 1, "return_old_radius": 40.0}
+    taken = {}
+    for shared in ([380, 13], [150, 13]):
+        p = make_planner("ir2", 0, 2, b.shape, knobs)
+        rec = TeammateRecord(np.array([100, 13]), 1, b.free_cells, {"heading": None, "frontier": [shared]})
+        p.prepare(RobotView(0, 2, 1, np.array([100, 13]), b, {1: rec}, [1]))
+        taken[shared[0]] = p.prepare(RobotView(0, 2, 2, np.array([200, 13]), b, {1: rec}, [])).return_slot
+    assert taken[380] >= 0 and taken[150] == -1
+
+
+def test_ir2_comes_back_to_the_nearest_search_post():
+    """`return_to: posts`: the trip goes to the nearest of the posts its own map gives
+    (`search_posts` over its free cells, one per teammate), where finished teammates wait for it."""
+    from ir2swarm.belief import FREE
+    from ir2swarm.config import ConfigError
+    from ir2swarm.planners.common import search_posts
+
+    b = corridor_belief(known_to=380)
+    posts = search_posts(b.grid == FREE, 2)  # 3 robots: two posts, west and east halves
+    p = make_planner("ir2", 0, 3, b.shape, {"checkpoint": "unused", "map_surplus": "off", "return_after": 1})
+    p.prepare(RobotView(0, 3, 1, np.array([20, 13]), b, {}, [1]))
+    prep = p.prepare(RobotView(0, 3, 2, np.array([20, 13]), b, {}, []))
+    assert p._return["post"] == tuple(posts[0]) and prep.return_slot > 0  # the west post, east of x=20
+    assert prep.graph.xy[prep.obs.neighbor_indices[prep.return_slot], 0] > 20
+    with pytest.raises(ConfigError):
+        make_planner("ir2", 0, 3, b.shape, {"checkpoint": "unused", "return_to": "home"})
+
+
 @pytest.mark.parametrize("bridge", [True, False])
 def test_ir2_handover_grows_a_way_to_a_meeting_point_its_graph_does_not_reach(bridge):
     """`handover_bridge`: the meeting point (the frontier k shared, x=390) lies beyond our graph (it

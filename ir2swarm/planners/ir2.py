@@ -32,7 +32,7 @@ from ir2swarm.belief import FREE
 from ir2swarm.graph import CombinedGraph
 from ir2swarm.observation import FEATURES, Observation, ObservationParams, nearest_sq_distance
 from ir2swarm.planners.base import Decision, RobotView, check_params
-from ir2swarm.planners.common import MOTION_DEFAULTS, GraphPlanner, search_post
+from ir2swarm.planners.common import MOTION_DEFAULTS, GraphPlanner, search_post, search_posts
 from ir2swarm.planners.pursuit import frontier_clusters, nearest_chain, reachable_nearest
 from ir2swarm.policy import GraphInput, collate, from_observation, load_model
 from ir2swarm.policy.batch import INPUT_FEATURES
@@ -144,6 +144,30 @@ DEFAULTS = {
     # +61.9 +- 24.7 / +28.4 +- 18.2 cells against off, S 97 / 99 % (off: 99 / 100).
     "commit_after": 0,
     "commit_gain": 0.002,
+    # Come back when long alone (0 = off): a robot without any link for this many decisions,
+    # with utility left, drives to the nearest (by path) of the search posts its own map gives
+    # (`search_posts` over its free cells, the cut its finished teammates make of theirs when its
+    # news goes stale), waits there `return_wait` steps, then explores on; again after as many
+    # more decisions alone. Session 32: in the hybrid splits of 100+ steps the others were all
+    # done at a median of step 110 and the split ended at 149, while the lone robot re-explored
+    # what they held. Session 34, against off, 1000 hybrid maps (seeds 0, 2-10): 100 decisions,
+    # -0.8 +- 1.3 cells (S 99.0 against 99.2 %); to the contact point, -1.0 +- 1.7 (99.2 %); posts
+    # within 150 cells only, -1.1 +- 1.2 (99.0 %); 80 decisions (seed 0) +3.3 +- 6.2. About half
+    # of those splits have the others still exploring at 100 decisions, and the trips that meet
+    # finished teammates save little more than the ones that do not cost, so it stays off.
+    "return_after": 0,
+    "return_wait": 10,
+    # Where a `return_after` trip goes: "posts", the nearest search post; "contact", where this
+    # robot stood at its last link (its teammates' record of it holds that point: the first point
+    # of the way a finished teammate walks for it, `meeting_point`). And how far at most (path
+    # cells, 0 = any): a farther trip is not taken.
+    "return_to": "posts",
+    "return_reach": 0.0,
+    # With R > 0 a `return_after` trip starts only once every node with utility lies within R
+    # cells of a frontier point a teammate shared when last heard (`shared_frontier`): all that is
+    # left to this robot is what the team knew to explore when they parted, so the team has most
+    # likely explored it since, and coming back is worth more than going there.
+    "return_old_radius": 0.0,
     # With `commit_after`, commit only after this many steps without a link to any teammate (0 =
     # linked or not): a lone robot that dithers explores slowly what its team may be waiting for,
     # while a linked robot's long drive is usually toward the part its team left it. Session 30,
@@ -179,6 +203,7 @@ class Prepared:
     handover_slot: int = -1  # the slot `handover` takes now (-1: the policy decides)
     spread_penalty: np.ndarray | None = None  # [K] subtracted from the logits (`spread`), or None
     commit_slot: int = -1  # the slot `commit_after` takes now (-1: the policy decides)
+    return_slot: int = -1  # the slot `return_after` takes now (-1: the policy decides)
 
 
 class IR2Planner(GraphPlanner):
@@ -197,6 +222,8 @@ class IR2Planner(GraphPlanner):
             raise ConfigError(f"planner.backtrack: expected open, once or closed, got {self.knobs['backtrack']!r}")
         self.check_post_region("handover_post_region", self.knobs["handover_post_region"])
         self.check_post_cover("handover_post_cover", self.knobs["handover_post_cover"])
+        if self.knobs["return_to"] not in ("posts", "contact"):
+            raise ConfigError(f"planner.return_to: expected posts or contact, got {self.knobs['return_to']!r}")
         if not self.knobs["temperature"] > 0:
             raise ConfigError(f"planner.temperature: must be > 0, got {self.knobs['temperature']!r}")
         self._policy = policy  # injected by training; else loaded lazily from the model file
@@ -209,6 +236,10 @@ class IR2Planner(GraphPlanner):
         self.handover_to: int | None = None  # the teammate this robot goes to meet (shared as intent["handover"])
         self._explored: list[int] = []  # own map's free cells at each decision (`commit_after`)
         self._alone = 0  # decisions since this robot was last linked to a teammate (`commit_alone`)
+        self._lone = 0  # the same count for `return_after` (kept whether or not commit_after is on)
+        self._return: dict | None = None  # {"post", "until", "give_up"}: the current `return_after` trip
+        self._return_due = self.knobs["return_after"]  # alone count at which the next trip starts
+        self._contact: tuple[int, int] | None = None  # where this robot stood at its last link
 
     @property
     def policy(self):
@@ -264,8 +295,58 @@ class IR2Planner(GraphPlanner):
             self.note_links(view)
         hand = self.handover_slot(g, obs, view)
         commit = self.commit_slot(g, obs, view)  # every decision: it keeps the windows its test reads
+        back = self.return_slot(g, obs, view)
         return Prepared(g, obs, from_observation(obs), view.belief.version, self.back_slot(g, obs, view),
-                        hand, self.spread_penalty(obs, view), commit if hand < 0 else -1)
+                        hand, self.spread_penalty(obs, view), commit if hand < 0 else -1,
+                        back if hand < 0 else -1)
+
+    def return_slot(self, g: CombinedGraph, obs: Observation, view: RobotView) -> int:
+        """The slot toward (0: waiting at) the search post this robot comes back to after
+        `return_after` decisions alone, else -1."""
+        after = self.knobs["return_after"]
+        if after <= 0:
+            return -1
+        self._lone = 0 if view.connected else self._lone + 1
+        if self._lone == 0:
+            self._return, self._return_due, self._contact = None, after, tuple(int(v) for v in view.position[:2])
+            return -1
+        trip, cur = self._return, int(obs.current_index)
+        if trip is None and (self._lone < self._return_due or not (obs.features[:, FEATURES.index("utility")] > 0).any()):
+            return -1
+        d_me, _ = g.dijkstra(cur)
+        if trip is None:
+            if self.knobs["return_old_radius"] > 0 and not self.only_old_frontier(g, self.knobs["return_old_radius"]):
+                return -1
+            if self.knobs["return_to"] == "contact" and self._contact is not None:
+                posts = np.array([self._contact])
+            else:
+                posts = search_posts(view.belief.grid == FREE, max(1, view.n_robots - 1))
+            lengths = [d_me[reachable_nearest(g, d_me, p)] for p in posts]
+            best = int(np.argmin(lengths))
+            reach = self.knobs["return_reach"]
+            if reach > 0 and not lengths[best] <= reach:
+                self._return_due = self._lone + after  # too far to come back: not before as many more alone
+                return -1
+            post = posts[best]
+            trip = self._return = {"post": (int(post[0]), int(post[1])), "until": None, "give_up": self._lone + after}
+        node = reachable_nearest(g, d_me, trip["post"])
+        if node == cur and trip["until"] is None:
+            trip["until"] = self._lone + self.knobs["return_wait"]  # there: wait
+        slot = 0 if node == cur else slot_toward(g, obs, node)
+        if (trip["until"] is not None and self._lone >= trip["until"]) or self._lone >= trip["give_up"] or slot < 0:
+            self._return, self._return_due = None, self._lone + after  # explore on; again later
+            return -1
+        return slot
+
+    def only_old_frontier(self, g: CombinedGraph, radius: float) -> bool:
+        """Whether every graph node with utility lies within `radius` of a frontier point that some
+        teammate shared in its last record (False when none shared any)."""
+        shared = [np.asarray((r.intent or {}).get("frontier") or [], float).reshape(-1, 2) for r in self.believed.values()]
+        shared = np.concatenate(shared) if shared else np.zeros((0, 2))
+        util = g.xy[g.utility > 0].astype(float)
+        if len(shared) == 0 or len(util) == 0:
+            return False
+        return bool((nearest_sq_distance(util, shared) <= radius ** 2).all())
 
     def commit_slot(self, g: CombinedGraph, obs: Observation, view: RobotView) -> int:
         """The slot toward the nearest node with utility that this robot has not stood on, when it
@@ -423,7 +504,7 @@ class IR2Planner(GraphPlanner):
         """Open slots this robot may not take now: every slot but the handover's (`handover`), or
         the idle stay (`stay_with_utility`, `stay_when_owed`) and the unchanged-map way back
         (`backtrack`); never every open slot."""
-        for rule in (prep.handover_slot, prep.commit_slot):
+        for rule in (prep.handover_slot, prep.return_slot, prep.commit_slot):
             if rule >= 0:
                 return [int(s) for s in np.flatnonzero(prep.obs.neighbor_mask) if s != rule]
         closed = []
