@@ -141,8 +141,14 @@ DEFAULTS = {
     # `backtrack` only stops two-node shuttles; most of its frontier was seen through a corner it
     # cannot pass, so the nodes it stood on kept their utility). At 15 it rescued such robots but
     # cut into ordinary drives through explored ground: hybrid seeds 1 / 2 (100 maps each)
-    # +61.9 +- 24.7 / +28.4 +- 18.2 cells against off, S 97 / 99 % (off: 99 / 100).
-    "commit_after": 0,
+    # +61.9 +- 24.7 / +28.4 +- 18.2 cells against off, S 97 / 99 % (off: 99 / 100). At 40 (on since
+    # session 34) it waits out those drives and still catches the robots that pace for 100+ steps
+    # with frontier left, alone or as a linked pair: 3 of 4 traced hybrid failures (seed 10 map 40: a
+    # pair at 61 % of the map from step 60 to 196, heading by turns for frontier 340 cells east and
+    # west). It finishes 5 of the 8 failed hybrid episodes of seeds 0, 2-10; over those 1000 maps
+    # 99.7 % against 99.2 %, -6.4 +- 2.1 cells (58 episodes changed; models/HISTORY.md, "Session
+    # 34"); corridor seeds 0, 2: no episode changes (corridor maps keep growing).
+    "commit_after": 40,
     "commit_gain": 0.002,
     # Come back when long alone (0 = off): a robot without any link for this many decisions,
     # with utility left, drives to the nearest (by path) of the search posts its own map gives
