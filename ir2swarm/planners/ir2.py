@@ -241,8 +241,7 @@ class IR2Planner(GraphPlanner):
         self._handed: dict[int, dict] = {}
         self.handover_to: int | None = None  # the teammate this robot goes to meet (shared as intent["handover"])
         self._explored: list[int] = []  # own map's free cells at each decision (`commit_after`)
-        self._alone = 0  # decisions since this robot was last linked to a teammate (`commit_alone`)
-        self._lone = 0  # the same count for `return_after` (kept whether or not commit_after is on)
+        self._alone = 0  # decisions since this robot was last linked to a teammate (`commit_alone`, `return_after`)
         self._return: dict | None = None  # {"post", "until", "give_up"}: the current `return_after` trip
         self._return_due = self.knobs["return_after"]  # alone count at which the next trip starts
         self._contact: tuple[int, int] | None = None  # where this robot stood at its last link
@@ -299,6 +298,7 @@ class IR2Planner(GraphPlanner):
                                  allocated=self.reads_allocated)
         if self.knobs["handover_post_age"] > 0 and self.knobs["handover_post_region"] == "unseen":
             self.note_links(view)
+        self._alone = 0 if view.connected else self._alone + 1
         hand = self.handover_slot(g, obs, view)
         commit = self.commit_slot(g, obs, view)  # every decision: it keeps the windows its test reads
         back = self.return_slot(g, obs, view)
@@ -312,12 +312,11 @@ class IR2Planner(GraphPlanner):
         after = self.knobs["return_after"]
         if after <= 0:
             return -1
-        self._lone = 0 if view.connected else self._lone + 1
-        if self._lone == 0:
+        if self._alone == 0:
             self._return, self._return_due, self._contact = None, after, tuple(int(v) for v in view.position[:2])
             return -1
         trip, cur = self._return, int(obs.current_index)
-        if trip is None and (self._lone < self._return_due or not (obs.features[:, FEATURES.index("utility")] > 0).any()):
+        if trip is None and (self._alone < self._return_due or not (obs.features[:, FEATURES.index("utility")] > 0).any()):
             return -1
         d_me, _ = g.dijkstra(cur)
         if trip is None:
@@ -331,16 +330,16 @@ class IR2Planner(GraphPlanner):
             best = int(np.argmin(lengths))
             reach = self.knobs["return_reach"]
             if reach > 0 and not lengths[best] <= reach:
-                self._return_due = self._lone + after  # too far to come back: not before as many more alone
+                self._return_due = self._alone + after  # too far to come back: not before as many more alone
                 return -1
             post = posts[best]
-            trip = self._return = {"post": (int(post[0]), int(post[1])), "until": None, "give_up": self._lone + after}
+            trip = self._return = {"post": (int(post[0]), int(post[1])), "until": None, "give_up": self._alone + after}
         node = reachable_nearest(g, d_me, trip["post"])
         if node == cur and trip["until"] is None:
-            trip["until"] = self._lone + self.knobs["return_wait"]  # there: wait
+            trip["until"] = self._alone + self.knobs["return_wait"]  # there: wait
         slot = 0 if node == cur else slot_toward(g, obs, node)
-        if (trip["until"] is not None and self._lone >= trip["until"]) or self._lone >= trip["give_up"] or slot < 0:
-            self._return, self._return_due = None, self._lone + after  # explore on; again later
+        if (trip["until"] is not None and self._alone >= trip["until"]) or self._alone >= trip["give_up"] or slot < 0:
+            self._return, self._return_due = None, self._alone + after  # explore on; again later
             return -1
         return slot
 
@@ -361,7 +360,6 @@ class IR2Planner(GraphPlanner):
         if w <= 0:
             return -1
         self._explored = [*self._explored[-w:], view.belief.free_cells]
-        self._alone = 0 if view.connected else self._alone + 1
         if self._alone < self.knobs["commit_alone"]:
             return -1
         grew = self._explored[-1] - self._explored[0]
