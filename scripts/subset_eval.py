@@ -51,7 +51,6 @@ for e in base["episodes"]:
         episodes.append(r)
     else:
         episodes.append(copy.deepcopy(e))
-cfg_dict = copy.deepcopy(base["config"])
 json.dump({"planner": planner, "config": {"file": config, "base": base_file, "min_alone": min_alone},
            "interrupted": False, "episodes_planned": len(episodes), "subset": redo,
            "summary": summarize(episodes), "episodes": episodes}, open(out, "w"))
