@@ -45,8 +45,26 @@ def greedy_assign(scores: np.ndarray, cluster_xy: np.ndarray, radius: float, dis
 def allocated_path(g, current: int, teammates: Mapping[int, Any], linked, robot_id: int, own_goal, step: int,
                    visited_ids: np.ndarray, p) -> np.ndarray:
     """float32 [N]: 1 on the graph path from `current` to the viewpoint (node with utility) the
-    team's greedy allocation gives this robot (the current node itself excluded unless it is that
-    viewpoint), 0 elsewhere or when nothing is left to allocate.
+    team's greedy allocation gives this robot (`allocated_viewpoint`; the current node itself
+    excluded unless it is that viewpoint), 0 elsewhere or when nothing is left to allocate."""
+    out = np.zeros(len(g), dtype=np.float32)
+    target, pred = allocated_viewpoint(g, current, teammates, linked, robot_id, own_goal, step, visited_ids, p)
+    if target < 0:
+        return out
+    if target == current:
+        out[current] = 1.0
+        return out
+    node = target
+    while node != current and node >= 0:
+        out[node] = 1.0
+        node = int(pred[node])
+    return out
+
+
+def allocated_viewpoint(g, current: int, teammates: Mapping[int, Any], linked, robot_id: int, own_goal, step: int,
+                        visited_ids: np.ndarray, p) -> tuple[int, np.ndarray]:
+    """(node index of the viewpoint the team's greedy allocation gives this robot, or -1 when
+    nothing is left to allocate; the Dijkstra predecessors from `current`).
 
     Pursuit's scores with the inputs an IR2 robot has: frontier points per path cost (+ offset)
     from each team member's node (team = this robot and its `linked` teammates with a known pose,
@@ -55,10 +73,9 @@ def allocated_path(g, current: int, teammates: Mapping[int, Any], linked, robot_
     heard at most `alloc_claim_max_age` steps ago, `alloc_rival_discount` where another member is
     nearer by more than `alloc_rival_margin`, 0.01 on viewpoints this robot decided on before (it
     sensed there: no news). `p`: ObservationParams."""
-    out = np.zeros(len(g), dtype=np.float32)
     vp = np.flatnonzero(g.utility > 0)
     if len(vp) == 0:
-        return out
+        return -1, np.full(len(g), -9999)  # scipy's mark for "no predecessor"
     team = sorted({robot_id, *(k for k in linked if k in teammates and getattr(teammates[k], "position", None) is not None)})
     me = team.index(robot_id)
     srcs = [current if r == robot_id else g.nearest(teammates[r].position) for r in team]
@@ -90,14 +107,6 @@ def allocated_path(g, current: int, teammates: Mapping[int, Any], linked, robot_
     mine = int(assign[me])
     if mine < 0:
         if not (S[me] > 0).any():
-            return out
+            return -1, pred[me]
         mine = int(np.argmax(S[me]))  # more robots than viewpoints: help at the best one
-    target = int(vp[mine])
-    if target == current:
-        out[current] = 1.0
-        return out
-    node = target
-    while node != current and node >= 0:
-        out[node] = 1.0
-        node = int(pred[me, node])
-    return out
+    return int(vp[mine]), pred[me]

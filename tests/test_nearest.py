@@ -576,3 +576,38 @@ def test_ir2_spread_pushes_a_robot_off_the_linked_lower_id_teammate_it_stands_ne
     assert prep_of(1, connected=(1,))[1].spread_penalty is None  # not linked: its pose is old news
     assert prep_of(1, mate_xy=(20, 13))[1].spread_penalty is None  # not next to us
     assert prep_of(1, spread=0.0)[1].spread_penalty is None
+
+
+def test_ir2_unpack_sends_a_robot_next_to_a_linked_lower_id_teammate_to_its_own_viewpoint():
+    """Linked robots on one node see one merged graph and a greedy policy sends them the same way
+    (corridor map 73 of eval seed 2: four robots on one cell for 60 steps). `unpack` drives the
+    higher id to the viewpoint the team's allocation gives it, and on there for up to N decisions
+    after it has left the teammate (with `unpack_after` N, once it has stood there N decisions in a
+    row); the lower id, an unlinked or distant teammate and 0 change nothing."""
+    b = corridor_belief(length=300, known_to=200, close_left=False)  # frontier at both ends only
+
+    def planner(robot_id, unpack=30, after=1):
+        return make_planner("ir2", robot_id, 2, b.shape, {"checkpoint": "unused", "map_surplus": "off", "unpack": unpack,
+                                                          "unpack_after": after})
+
+    def prep_of(p, here, mate_xy, step=1, connected=(0, 1)):
+        rec = {1 - p.robot_id: TeammateRecord(np.array(mate_xy), step, 0, {})}
+        return p.prepare(RobotView(p.robot_id, 2, step, np.array(here), b, rec, [m for m in connected if m != p.robot_id]))
+
+    def heading_x(prep):  # the unpack slot's node's x, or None
+        slot = prep.unpack_slot
+        return None if slot < 0 else prep.graph.xy[prep.obs.neighbor_indices[slot], 0]
+
+    p = planner(1)
+    prep = prep_of(p, (100, 13), (106, 13))
+    assert heading_x(prep) < 100  # the teammate, east of us, is given the east end: we take the west
+    assert p.closed_slots(prep) == [s for s in np.flatnonzero(prep.obs.neighbor_mask) if s != prep.unpack_slot]
+    assert heading_x(prep_of(planner(1), (106, 13), (100, 13))) > 106  # and the other way round
+    assert heading_x(prep_of(p, (85, 13), (106, 13), step=2)) < 85  # 21 cells off it: still on the way
+    assert prep_of(p, (85, 13), (106, 13), step=40).unpack_slot == -1  # held for 30 decisions at most
+    assert prep_of(planner(0), (106, 13), (100, 13)).unpack_slot == -1  # the lower id keeps its way
+    assert prep_of(planner(1), (100, 13), (106, 13), connected=(1,)).unpack_slot == -1  # not linked
+    assert prep_of(planner(1), (100, 13), (130, 13)).unpack_slot == -1  # not next to us
+    assert prep_of(planner(1, unpack=0), (100, 13), (106, 13)).unpack_slot == -1
+    late = planner(1, after=3)  # only after three decisions in a row next to it
+    assert [prep_of(late, (100, 13), (106, 13), step=t).unpack_slot >= 0 for t in (1, 2, 3)] == [False, False, True]

@@ -28,6 +28,7 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
+from ir2swarm.allocation import allocated_viewpoint
 from ir2swarm.belief import FREE
 from ir2swarm.graph import CombinedGraph
 from ir2swarm.observation import FEATURES, Observation, ObservationParams, nearest_sq_distance
@@ -196,6 +197,18 @@ DEFAULTS = {
     "spread": 1.0,
     "spread_radius": 30.0,
     "spread_near": 15.0,
+    # Unpacking (0 = off): a robot within `spread_near` cells of a linked lower-id teammate drives
+    # for up to this many decisions to the viewpoint the team's greedy allocation gives it
+    # (`allocated_viewpoint`, pursuit's allocation from this robot's graph and the poses and
+    # headings its linked teammates share), until it stands there or the viewpoint has no utility
+    # left. Linked robots on one node see one merged graph and nearly the same inputs, so a
+    # greedy policy sends them the same way, and `spread` only tilts logits by up to 1: corridor
+    # map 73 of eval seed 2 (session 35), all four robots on one cell from step 136 to the end
+    # (74 % -> 98.4 %, failed); pursuit's allocation gives linked robots different clusters.
+    # `unpack_after`: only once it has stood next to one for this many decisions in a row (a
+    # pass-by or the start block, which `spread` already breaks up, is no pack).
+    "unpack": 0,
+    "unpack_after": 1,
 }
 
 
@@ -210,6 +223,7 @@ class Prepared:
     spread_penalty: np.ndarray | None = None  # [K] subtracted from the logits (`spread`), or None
     commit_slot: int = -1  # the slot `commit_after` takes now (-1: the policy decides)
     return_slot: int = -1  # the slot `return_after` takes now (-1: the policy decides)
+    unpack_slot: int = -1  # the slot `unpack` takes now (-1: the policy decides)
 
 
 class IR2Planner(GraphPlanner):
@@ -245,6 +259,8 @@ class IR2Planner(GraphPlanner):
         self._return: dict | None = None  # {"post", "until", "give_up"}: the current `return_after` trip
         self._return_due = self.knobs["return_after"]  # alone count at which the next trip starts
         self._contact: tuple[int, int] | None = None  # where this robot stood at its last link
+        self._unpack: dict | None = None  # {"id": node id, "until": step}: the current `unpack` drive
+        self._packed = 0  # decisions in a row next to a linked lower-id teammate (`unpack_after`)
 
     @property
     def policy(self):
@@ -302,9 +318,44 @@ class IR2Planner(GraphPlanner):
         hand = self.handover_slot(g, obs, view)
         commit = self.commit_slot(g, obs, view)  # every decision: it keeps the windows its test reads
         back = self.return_slot(g, obs, view)
+        unpack = self.unpack_slot(g, obs, view) if hand < 0 else -1
         return Prepared(g, obs, from_observation(obs), view.belief.version, self.back_slot(g, obs, view),
                         hand, self.spread_penalty(obs, view), commit if hand < 0 else -1,
-                        back if hand < 0 else -1)
+                        back if hand < 0 else -1, unpack)
+
+    def unpack_slot(self, g: CombinedGraph, obs: Observation, view: RobotView) -> int:
+        """The slot toward the viewpoint the team's allocation gives this robot while it stands
+        next to a linked lower-id teammate, and on until it gets there (`unpack`), else -1."""
+        hold = int(self.knobs["unpack"])
+        if hold <= 0:
+            return -1
+        self._packed = self._packed + 1 if self.next_to_lower_id(view) else 0
+        cur = int(obs.current_index)
+        drive = self._unpack
+        if drive is not None:
+            at = np.flatnonzero(g.ids == drive["id"])
+            if len(at) and at[0] != cur and g.utility[at[0]] > 0 and view.step < drive["until"]:
+                slot = slot_toward(g, obs, int(at[0]))
+                if slot >= 0:
+                    return slot
+            self._unpack = None
+        if not obs.neighbor_mask[1:].any() or self._packed < self.knobs["unpack_after"]:
+            return -1
+        target, _ = allocated_viewpoint(g, cur, self.believed, view.connected, self.robot_id, self.goal, view.step,
+                                        self.visited_ids(), self.obs_params)
+        if target < 0 or target == cur:
+            return -1
+        slot = slot_toward(g, obs, target)
+        if slot >= 0:
+            self._unpack = {"id": int(g.ids[target]), "until": view.step + hold}
+        return slot
+
+    def next_to_lower_id(self, view: RobotView) -> list:
+        """Positions of the linked teammates with a lower id within `spread_near` cells."""
+        here = np.asarray(view.position[:2], float)
+        mates = [np.asarray(view.teammates[j].position[:2], float) for j in view.connected
+                 if j < self.robot_id and j in view.teammates]
+        return [m for m in mates if np.hypot(*(m - here)) <= float(self.knobs["spread_near"])]
 
     def return_slot(self, g: CombinedGraph, obs: Observation, view: RobotView) -> int:
         """The slot toward (0: waiting at) the search post this robot comes back to after
@@ -384,10 +435,7 @@ class IR2Planner(GraphPlanner):
         beta = float(self.knobs["spread"])
         if beta <= 0:
             return None
-        here = np.asarray(view.position[:2], float)
-        mates = [np.asarray(view.teammates[j].position[:2], float) for j in view.connected
-                 if j < self.robot_id and j in view.teammates]
-        mates = [m for m in mates if np.hypot(*(m - here)) <= float(self.knobs["spread_near"])]
+        mates = self.next_to_lower_id(view)
         if not mates:
             return None
         nodes = obs.neighbor_indices
@@ -508,7 +556,7 @@ class IR2Planner(GraphPlanner):
         """Open slots this robot may not take now: every slot but the handover's (`handover`), or
         the idle stay (`stay_with_utility`, `stay_when_owed`) and the unchanged-map way back
         (`backtrack`); never every open slot."""
-        for rule in (prep.handover_slot, prep.return_slot, prep.commit_slot):
+        for rule in (prep.handover_slot, prep.return_slot, prep.commit_slot, prep.unpack_slot):
             if rule >= 0:
                 return [int(s) for s in np.flatnonzero(prep.obs.neighbor_mask) if s != rule]
         closed = []
