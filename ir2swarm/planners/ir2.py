@@ -148,7 +148,9 @@ DEFAULTS = {
     # pair at 61 % of the map from step 60 to 196, heading by turns for frontier 340 cells east and
     # west). It finishes 5 of the 8 failed hybrid episodes of seeds 0, 2-10; over those 1000 maps
     # 99.7 % against 99.2 %, -6.4 +- 2.1 cells (58 episodes changed; models/HISTORY.md, "Session
-    # 34"); corridor seeds 0, 2: no episode changes (corridor maps keep growing).
+    # 34"); corridor seeds 0, 2, 3: no episode changes (corridor maps keep growing); complex seeds
+    # 0, 3, 6, 9 (120 maps): -73.7 +- 41.4, S 99.2 against 97.5 %. At 30 (session 35): 1000 hybrid
+    # maps -0.6 +- 2.1 against 40 (137 episodes changed), level, so 40 stays.
     "commit_after": 40,
     "commit_gain": 0.002,
     # Come back when long alone (0 = off): a robot without any link for this many decisions,
@@ -206,7 +208,11 @@ DEFAULTS = {
     # map 73 of eval seed 2 (session 35), all four robots on one cell from step 136 to the end
     # (74 % -> 98.4 %, failed); pursuit's allocation gives linked robots different clusters.
     # `unpack_after`: only once it has stood next to one for this many decisions in a row (a
-    # pass-by or the start block, which `spread` already breaks up, is no pack).
+    # pass-by or the start block, which `spread` already breaks up, is no pack). Against off
+    # (session 35, paired): 30: corridor seeds 0, 2 +13.2 +- 35.9 cells, S 96.5 against 98.0 %
+    # (connected 0.34 -> 0.30), hybrid seeds 0, 2 -3.4 +- 24.0, S 99.5 against 100 %; after 10:
+    # corridor seed 0 +12.2 +- 29.3, hybrid seed 0 +10.9 +- 25.2. Packs in a maze are mostly a
+    # team with one front left (all utility up one passage), which no allocation splits.
     "unpack": 0,
     "unpack_after": 1,
 }
