@@ -231,6 +231,15 @@ class Prepared:
     return_slot: int = -1  # the slot `return_after` takes now (-1: the policy decides)
     unpack_slot: int = -1  # the slot `unpack` takes now (-1: the policy decides)
 
+    @property
+    def rule_slot(self) -> int:
+        """The slot a planner rule takes now, the first of handover, return, commitment and
+        unpacking that does; -1: the policy decides."""
+        for slot in (self.handover_slot, self.return_slot, self.commit_slot, self.unpack_slot):
+            if slot >= 0:
+                return slot
+        return -1
+
 
 class IR2Planner(GraphPlanner):
     name = "ir2"
@@ -562,9 +571,9 @@ class IR2Planner(GraphPlanner):
         """Open slots this robot may not take now: every slot but the handover's (`handover`), or
         the idle stay (`stay_with_utility`, `stay_when_owed`) and the unchanged-map way back
         (`backtrack`); never every open slot."""
-        for rule in (prep.handover_slot, prep.return_slot, prep.commit_slot, prep.unpack_slot):
-            if rule >= 0:
-                return [int(s) for s in np.flatnonzero(prep.obs.neighbor_mask) if s != rule]
+        rule = prep.rule_slot
+        if rule >= 0:
+            return [int(s) for s in np.flatnonzero(prep.obs.neighbor_mask) if s != rule]
         closed = []
         if not self.knobs["stay_with_utility"] and stay_is_idle(prep.obs):
             closed.append(0)

@@ -344,9 +344,9 @@ class Rollouts:
 
 def policy_decides(prep) -> bool:
     """Whether the network makes this decision: not where a planner rule takes the robot's move
-    (`handover`, `commit_after`, `return_after`). Cloning those states would only teach the teacher's choice where
-    the network never chooses (pursuit's labels there are mostly "stay")."""
-    return prep.handover_slot < 0 and prep.commit_slot < 0 and prep.return_slot < 0
+    (`Prepared.rule_slot`: handover, return, commitment, unpacking). Cloning those states would only
+    teach the teacher's choice where the network never chooses (pursuit's labels there are mostly "stay")."""
+    return prep.rule_slot < 0
 
 
 def episode_score(m: dict) -> tuple:
