@@ -9,6 +9,8 @@ give the same answer.
 from __future__ import annotations
 
 import numpy as np
+from scipy.sparse import csr_matrix
+from scipy.sparse.csgraph import dijkstra
 
 
 _EPS = 1e-9  # makes floor(v + 1/2) round exact ties up; every other v is >= 1/(2n) from a tie
@@ -79,3 +81,20 @@ def grid_edges(free: np.ndarray, corner_cutting: bool) -> tuple[np.ndarray, np.n
         cols.append(index[ny[ok] * w + nx[ok]])
         weights.append(np.full(int(ok.sum()), step))
     return flat, index, np.concatenate(rows), np.concatenate(cols), np.concatenate(weights)
+
+
+def geodesic_from(free: np.ndarray, sources: np.ndarray) -> np.ndarray:
+    """8-connected geodesic distance (1 per side step, sqrt(2) per diagonal; a diagonal may pass
+    between two blocked cells, which keeps this a lower bound) from the nearest `sources` cell
+    (bool [H, W] mask) to every cell; inf where blocked or unreachable."""
+    free = np.asarray(free, dtype=bool)
+    src = np.asarray(sources, dtype=bool) & free
+    h, w = free.shape
+    out = np.full((h, w), np.inf)
+    if not src.any():
+        return out
+    flat, index, r, c, wt = grid_edges(free, corner_cutting=True)
+    graph = csr_matrix((wt, (r, c)), shape=(len(flat), len(flat)))
+    dist = dijkstra(graph, directed=False, indices=index[np.flatnonzero(src)], min_only=True)
+    out.reshape(-1)[flat] = dist
+    return out

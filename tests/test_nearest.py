@@ -421,6 +421,39 @@ def test_posts_for_a_lost_teammate_can_cut_only_what_it_had_not_seen(planner):
         make_planner(planner, 0, 3, now.shape, {**extra, f"{knob}_region": "everywhere"})
 
 
+@pytest.mark.parametrize("planner", ["ir2", "pursuit"])
+def test_posts_ahead_cut_what_a_lost_teammate_has_most_likely_not_swept_yet(planner):
+    """Region "ahead": of the cells k had not seen at its last link, drop the ones nearest
+    (geodesic) to where k was last heard of, as many as a lone robot adds over the news' age at our
+    own lone pace (measured by `note_links` while we were linked to nobody); keep at least the
+    farthest 1 % of the map."""
+    from ir2swarm.belief import FREE
+
+    extra = {"checkpoint": "unused", "map_surplus": "off"} if planner == "ir2" else {}
+    knob = {"ir2": "handover_post", "pursuit": "ambush_post"}[planner]
+    b = corridor_belief(length=400, known_to=380)
+    free = b.grid == FREE
+    p = make_planner(planner, 0, 2, b.shape, {**extra, f"{knob}_age": 40, f"{knob}_region": "ahead"})
+    grow = corridor_belief(length=400, known_to=100)  # alone, our map grows by 7 x 20 cells a step
+    for step, known_to in enumerate(range(100, 161, 20), start=1):
+        rows, cols = np.mgrid[10:17, 1:known_to]
+        grow.observe(rows.ravel(), cols.ravel(), np.zeros(rows.size, bool))
+        p.note_links(RobotView(0, 2, step, np.array([50, 13]), grow, {}, []))
+    assert p.solo_pace(RobotView(0, 2, 4, np.array([50, 13]), grow, {}, [])) == pytest.approx(140.0)
+    k_rec = TeammateRecord(np.array([20, 13]), 5, 0, {})  # never linked to us: all of the map is unseen
+
+    def ahead(step):
+        return p.post_free(RobotView(0, 2, step, np.array([300, 13]), b, {1: k_rec}, []), 1, "ahead")
+
+    assert np.array_equal(ahead(5), free)  # news of now: it has swept nothing since
+    region = ahead(10)  # 5 steps: the 700 cells nearest to x=20 are swept (ties at the cut stay)
+    assert 0 <= region.sum() - (free.sum() - 700) < 7 and not (region & ~free).any()
+    xs = np.nonzero(region)[1]
+    assert xs.min() > np.nonzero(free & ~region)[1].max() - 2  # the far (east) end of the corridor
+    assert 0 <= ahead(200).sum() - int(np.ceil(0.01 * free.size)) < 7  # long gone: the farthest 1 %
+    assert np.nonzero(ahead(200))[1].min() > 360
+
+
 def test_ir2_commits_to_the_nearest_utility_when_its_map_stops_growing():
     """`commit_after`: a robot whose map grew by less than commit_gain of the area over its last
     commit_after decisions, with utility left in its graph, drives to the nearest node with
@@ -611,3 +644,4 @@ def test_ir2_unpack_sends_a_robot_next_to_a_linked_lower_id_teammate_to_its_own_
     assert prep_of(planner(1, unpack=0), (100, 13), (106, 13)).unpack_slot == -1
     late = planner(1, after=3)  # only after three decisions in a row next to it
     assert [prep_of(late, (100, 13), (106, 13), step=t).unpack_slot >= 0 for t in (1, 2, 3)] == [False, False, True]
+

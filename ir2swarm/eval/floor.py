@@ -14,28 +14,9 @@ planner, so D / floor compares planners across maps of different size.)
 from __future__ import annotations
 
 import numpy as np
-from scipy.sparse import csr_matrix
-from scipy.sparse.csgraph import dijkstra
 
-from ir2swarm.geometry import grid_edges
+from ir2swarm.geometry import geodesic_from
 
-
-
-def geodesic_from(free: np.ndarray, sources: np.ndarray) -> np.ndarray:
-    """8-connected geodesic distance (1 per side step, sqrt(2) per diagonal; a diagonal may pass
-    between two blocked cells, which keeps this a lower bound) from the nearest `sources` cell
-    (bool [H, W] mask) to every cell; inf where blocked or unreachable."""
-    free = np.asarray(free, dtype=bool)
-    src = np.asarray(sources, dtype=bool) & free
-    h, w = free.shape
-    out = np.full((h, w), np.inf)
-    if not src.any():
-        return out
-    flat, index, r, c, wt = grid_edges(free, corner_cutting=True)
-    graph = csr_matrix((wt, (r, c)), shape=(len(flat), len(flat)))
-    dist = dijkstra(graph, directed=False, indices=index[np.flatnonzero(src)], min_only=True)
-    out.reshape(-1)[flat] = dist
-    return out
 
 
 def start_mask(shape: tuple[int, int], start: tuple[int, int, int, int]) -> np.ndarray:

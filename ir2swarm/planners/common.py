@@ -14,7 +14,7 @@ from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import dijkstra
 
 from ir2swarm.belief import FREE
-from ir2swarm.geometry import grid_edges
+from ir2swarm.geometry import geodesic_from, grid_edges
 from ir2swarm.graph import CombinedGraph, GraphParams, HierarchicalGraph, segments_clear
 from ir2swarm.graph.combined import walk as path_nodes  # node indices source -> goal ([] if unreachable)
 from ir2swarm.observation import contradicted_teammates
@@ -64,6 +64,10 @@ class GraphPlanner(Planner):
         # teammate -> our free cells at the last decision it was linked to us (the maps of a
         # component are merged, so: what it knew then); kept by `note_links`, read by `post_free`
         self.known_at_link: dict[int, np.ndarray] = {}
+        # own map growth over decisions linked to nobody (then, and at the decision before), as
+        # (cells, decisions): the pace a lost teammate explores at, for `post_free`'s "ahead"
+        self.solo_growth = [0, 0]
+        self._solo_last: tuple[int, bool] | None = None  # (free cells, linked) at the last note_links
 
     # -- graph upkeep ------------------------------------------------------------------------------
     def refresh(self, view: RobotView) -> CombinedGraph:
@@ -80,19 +84,33 @@ class GraphPlanner(Planner):
         return self.graph.combined
 
     def note_links(self, view: RobotView) -> None:
-        """Remember the map each linked teammate holds now (ours: a component shares one map)."""
+        """Remember the map each linked teammate holds now (ours: a component shares one map),
+        and how fast our own map grows while we are linked to nobody (no merges then)."""
         if view.connected:
             free = view.belief.grid == FREE
             for k in view.connected:
                 self.known_at_link[k] = free
+        cells, linked = int(view.belief.free_cells), bool(view.connected)
+        if self._solo_last is not None and not linked and not self._solo_last[1]:
+            self.solo_growth[0] += max(0, cells - self._solo_last[0])
+            self.solo_growth[1] += 1
+        self._solo_last = (cells, linked)
+
+    def solo_pace(self, view: RobotView) -> float:
+        """Free cells a lone robot adds to its map per step: our own pace while linked to nobody,
+        or (never alone yet) our map's mean growth, merges included."""
+        cells, decisions = self.solo_growth
+        if decisions:
+            return cells / decisions
+        return view.belief.free_cells / max(view.step, 1)
 
     @staticmethod
     def check_post_region(knob: str, region: str) -> str:
         """A search-post region knob's value ("map" or "unseen", see `post_free`), or ConfigError."""
-        if region not in ("map", "unseen"):
+        if region not in ("map", "unseen", "ahead"):
             from ir2swarm.config import ConfigError
 
-            raise ConfigError(f"planner.{knob}: expected map or unseen, got {region!r}")
+            raise ConfigError(f"planner.{knob}: expected map, unseen or ahead, got {region!r}")
         return region
 
     @staticmethod
@@ -108,13 +126,34 @@ class GraphPlanner(Planner):
         """The free cells to cut into search posts for lost teammate k: region "map", all of ours;
         "unseen", those it had not seen when last linked to us (`note_links`), which it must
         still explore, so it passes near each post sooner or later; all of ours when under 1 %
-        of the map is left so (it may be done with them, or we never met it)."""
+        of the map is left so (it may be done with them, or we never met it). "ahead": of the
+        unseen cells, those it has most likely not seen by now either. Exploring, a lone robot
+        sweeps outward from where it was, so it has seen the unseen cells nearest (geodesic) to
+        where it was last heard of, as many as it adds at our own lone pace (`solo_pace`) over
+        the age of that news; it comes to the rest later. At least the farthest 1 % of the map
+        is kept."""
         free = view.belief.grid == FREE
         seen = self.known_at_link.get(k)
-        if region == "map" or seen is None:
+        if region == "map":
             return free
-        unseen = free & ~seen
-        return unseen if unseen.sum() >= 0.01 * free.size else free
+        unseen = free & ~seen if seen is not None else free
+        if unseen.sum() < 0.01 * free.size:
+            unseen = free
+        if region == "unseen":
+            return unseen
+        rec = view.teammates[k]
+        source = np.zeros_like(free)
+        x, y = (int(round(float(c))) for c in rec.position[:2])
+        source[min(max(y, 0), free.shape[0] - 1), min(max(x, 0), free.shape[1] - 1)] = True
+        d = geodesic_from(free | source, source)[unseen]  # unreachable from there: inf, the farthest
+        done = int(self.solo_pace(view) * max(0, view.step - rec.step))
+        keep = max(len(d) - done, min(len(d), int(np.ceil(0.01 * free.size))))
+        if keep >= len(d):
+            return unseen
+        cut = np.sort(d)[len(d) - keep]
+        ahead = np.zeros_like(free)
+        ahead[unseen] = d >= cut
+        return ahead
 
     def believe(self, view: RobotView) -> dict[int, Any]:
         """view.teammates with the position set to None where `contradicted_teammates` rules it out.

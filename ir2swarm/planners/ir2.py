@@ -124,6 +124,8 @@ DEFAULTS = {
     # "map", 800 hybrid maps (seeds 0, 2-8): unseen -2.0 +- 1.6 cells, with age 30 -4.8 +- 2.7,
     # both one failure more (795 against 796); corridor seeds 0, 2-4: unseen -0.4 +- 1.6. A lone
     # robot long away has explored much of its unseen region already (posts there then bunch).
+    # "ahead" (session 36): of the unseen cells, those farther (geodesic) from where it was last
+    # heard of than what it has swept since at this robot's own lone pace: where it comes last.
     "handover_post_region": "map",
     # Where in its region a post stands: 0, the region's centre (k-means, `search_posts`); R > 0,
     # the n - 1 cells that together overlook the most free space within R cells in line of sight
@@ -327,7 +329,7 @@ class IR2Planner(GraphPlanner):
         goal = self.goal if own_goal is False else own_goal
         obs = keeper.observation(view, self.obs_params, map_surplus=self.map_surplus, own_goal=goal,
                                  allocated=self.reads_allocated)
-        if self.knobs["handover_post_age"] > 0 and self.knobs["handover_post_region"] == "unseen":
+        if self.knobs["handover_post_age"] > 0 and self.knobs["handover_post_region"] != "map":
             self.note_links(view)
         self._alone = 0 if view.connected else self._alone + 1
         hand = self.handover_slot(g, obs, view)

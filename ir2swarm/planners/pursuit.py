@@ -611,7 +611,7 @@ class PursuitPlanner(GraphPlanner):
             self.last_shared = self._outgoing  # linked at the end of the last step: they got that record
         here = (int(view.position[0]), int(view.position[1]))
         self.refresh(view)
-        if self.knobs["ambush_post_age"] > 0 and self.knobs["ambush_post_region"] == "unseen":
+        if self.knobs["ambush_post_age"] > 0 and self.knobs["ambush_post_region"] != "map":
             self.note_links(view)
         self.drop_blocked_edge(here)
         g = self.graph.combined
