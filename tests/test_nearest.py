@@ -645,27 +645,3 @@ def test_ir2_unpack_sends_a_robot_next_to_a_linked_lower_id_teammate_to_its_own_
     late = planner(1, after=3)  # only after three decisions in a row next to it
     assert [prep_of(late, (100, 13), (106, 13), step=t).unpack_slot >= 0 for t in (1, 2, 3)] == [False, False, True]
 
-
-def test_ir2_absent_discount_scales_the_utility_input_along_an_absent_teammates_way():
-    """`absent_discount` scales the network's utility input on nodes near the way from where an
-    out-of-contact teammate was heard to the heading it shared (it has seen or will see that
-    ground); a linked teammate, a record older than `absent_max_age` and 1 (off) change nothing."""
-    b = corridor_belief(length=300, known_to=200, close_left=False)  # frontier at both ends only
-    from ir2swarm.policy.batch import INPUT_FEATURES
-
-    u = INPUT_FEATURES.index("utility")
-
-    def utility(discount=0.2, connected=(1,), heard=1, step=1, heading=(5, 13)):
-        p = make_planner("ir2", 1, 2, b.shape, {"checkpoint": "unused", "map_surplus": "off", "absent_discount": discount})
-        rec = {0: TeammateRecord(np.array((60, 13)), heard, 0, {"heading": list(heading)})}
-        prep = p.prepare(RobotView(1, 2, step, np.array((150, 13)), b, rec, [m for m in connected if m != 1]))
-        return prep.graph.xy[:, 0], prep.inputs.features[:, u], prep.obs.features[:, 2]
-
-    x, off, raw = utility(discount=1.0)
-    assert np.array_equal(off, raw) and (raw[x < 60] > 0).any() and (raw[x > 170] > 0).any()
-    x, on, raw = utility()
-    west, east = x < 60, x > 170  # the absent teammate heads west; we stand 90 cells east of it
-    assert np.allclose(on[west], 0.2 * raw[west]) and (raw[west] > 0).any()
-    assert np.array_equal(on[east], raw[east]) and (raw[east] > 0).any()
-    assert np.array_equal(utility(connected=(0, 1))[1], raw)  # linked: its news is live, no guess
-    assert np.array_equal(utility(heard=1, step=100)[1], raw)  # 99 steps old: past absent_max_age

@@ -217,15 +217,6 @@ DEFAULTS = {
     # team with one front left (all utility up one passage), which no allocation splits.
     "unpack": 0,
     "unpack_after": 1,
-    # Absent teammates' ways (1 = off): the network's utility input is scaled by this factor on
-    # nodes within `absent_radius` cells of the straight way from where an out-of-contact teammate
-    # was last heard to the heading it shared, for records at most `absent_max_age` steps old: it
-    # has seen, or will see, that ground. Pursuit discounts clusters near an absent teammate's
-    # travelled path and plans (`seen_discount`, `claim_discount`); the network reads only the
-    # headings' surroundings (goal_lower / goal_higher), not the way there.
-    "absent_discount": 1.0,
-    "absent_radius": 60.0,
-    "absent_max_age": 60,
 }
 
 
@@ -345,29 +336,9 @@ class IR2Planner(GraphPlanner):
         commit = self.commit_slot(g, obs, view)  # every decision: it keeps the windows its test reads
         back = self.return_slot(g, obs, view)
         unpack = self.unpack_slot(g, obs, view) if hand < 0 else -1
-        return Prepared(g, obs, self.discount_absent(from_observation(obs), obs, view), view.belief.version,
-                        self.back_slot(g, obs, view),
+        return Prepared(g, obs, from_observation(obs), view.belief.version, self.back_slot(g, obs, view),
                         hand, self.spread_penalty(obs, view), commit if hand < 0 else -1,
                         back if hand < 0 else -1, unpack)
-
-    def discount_absent(self, inputs: GraphInput, obs: Observation, view: RobotView) -> GraphInput:
-        """inputs with the utility scaled by `absent_discount` near absent teammates' ways."""
-        factor = float(self.knobs["absent_discount"])
-        if factor == 1.0:
-            return inputs
-        near = np.zeros(len(obs.node_xy), bool)
-        xy = obs.node_xy.astype(float)
-        for k, rec in view.teammates.items():
-            if k in view.connected or view.step - rec.step > self.knobs["absent_max_age"]:
-                continue
-            head = (rec.intent or {}).get("heading")
-            if head is None:
-                continue
-            way = np.asarray([rec.position[:2], head[:2]], float)
-            near |= segment_distances(xy, way[0], way[1]) <= float(self.knobs["absent_radius"])
-        if near.any():
-            inputs.features[near, INPUT_FEATURES.index("utility")] *= factor
-        return inputs
 
     def unpack_slot(self, g: CombinedGraph, obs: Observation, view: RobotView) -> int:
         """The slot toward the viewpoint the team's allocation gives this robot while it stands
@@ -661,13 +632,6 @@ class IR2Planner(GraphPlanner):
         self.route = [node_xy]
         self._cap_hop(here)
         return self.route[0]
-
-
-def segment_distances(xy: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """[N]: each point's distance to the segment a-b."""
-    ab = b - a
-    t = np.clip(((xy - a) @ ab) / max(float(ab @ ab), 1e-9), 0.0, 1.0)
-    return np.hypot(*(a + t[:, None] * ab - xy).T)
 
 
 def slot_toward(g: CombinedGraph, obs: Observation, target: int) -> int:
