@@ -18,7 +18,6 @@ import numpy as np
 from ir2swarm.geometry import geodesic_from
 
 
-
 def start_mask(shape: tuple[int, int], start: tuple[int, int, int, int]) -> np.ndarray:
     x0, y0, x1, y1 = start
     mask = np.zeros(shape, dtype=bool)

@@ -106,7 +106,7 @@ class GraphPlanner(Planner):
 
     @staticmethod
     def check_post_region(knob: str, region: str) -> str:
-        """A search-post region knob's value ("map" or "unseen", see `post_free`), or ConfigError."""
+        """A search-post region knob's value ("map", "unseen" or "ahead", see `post_free`), or ConfigError."""
         if region not in ("map", "unseen", "ahead"):
             from ir2swarm.config import ConfigError
 

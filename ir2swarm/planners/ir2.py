@@ -126,6 +126,8 @@ DEFAULTS = {
     # robot long away has explored much of its unseen region already (posts there then bunch).
     # "ahead" (session 36): of the unseen cells, those farther (geodesic) from where it was last
     # heard of than what it has swept since at this robot's own lone pace: where it comes last.
+    # Against "map" (seeds 0, 2, 200 maps each): hybrid -2.9 +- 4.4 cells, corridor -3.5 +- 2.7,
+    # same successes; it changes 12 and 8 episodes, so the gain is bounded by how rarely posts act.
     "handover_post_region": "map",
     # Where in its region a post stands: 0, the region's centre (k-means, `search_posts`); R > 0,
     # the n - 1 cells that together overlook the most free space within R cells in line of sight
