@@ -644,4 +644,3 @@ def test_ir2_unpack_sends_a_robot_next_to_a_linked_lower_id_teammate_to_its_own_
     assert prep_of(planner(1, unpack=0), (100, 13), (106, 13)).unpack_slot == -1
     late = planner(1, after=3)  # only after three decisions in a row next to it
     assert [prep_of(late, (100, 13), (106, 13), step=t).unpack_slot >= 0 for t in (1, 2, 3)] == [False, False, True]
-
