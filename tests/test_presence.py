@@ -9,7 +9,7 @@ from types import SimpleNamespace
 import zenoh
 
 from ir2swarm import wire
-from ir2swarm.runtime.presence import Presence
+from ir2swarm.runtime.presence import LINK_NEWS_LAG, Presence
 
 KEYS = wire.Keys("run1")
 GRACE = 2.0
@@ -120,6 +120,49 @@ def test_a_delete_just_after_reconnecting_waits_for_the_grace():
     clock.t += GRACE
     assert presence.poll() == ([], [("robot", "1")])
     clock.t += 0.1
-    session.sample(DELETE, "robot", 0)  # steady again: at once
+    session.sample(DELETE, "robot", 0)  # steady again: after the news lag only
+    assert presence.poll() == ([], [])
+    clock.t += LINK_NEWS_LAG
     assert presence.poll() == ([], [("robot", "0")])
+    assert presence.gone_for("robot", 0) == 0.0  # just reported
     assert presence.cut_off_for() == 0.0
+
+
+def test_deletes_queued_before_the_session_knows_its_link_dropped_wait_for_the_grace():
+    """The CI failure of session 36: a robot's poll found the world's and the broker's DELETEs
+    while the session still listed the router, took them for real losses and stopped; the next
+    poll saw the outage."""
+    session, clock, presence = team()
+    session.sample(PUT, "world", 0)
+    assert presence.poll() == ([("world", "0")], [])
+    clock.t += 0.1
+    session.sample(DELETE, "world", 0)
+    session.sample(DELETE, "robot", 1)
+    assert presence.poll() == ([], [])  # the link still reads as up: not yet a loss
+    clock.t += 0.05
+    session.linked = False  # now the session knows
+    assert presence.poll() == ([], [])
+    clock.t += 1.0
+    session.linked = True
+    presence.poll()
+    clock.t += 0.3
+    session.sample(PUT, "world", 0)
+    session.sample(PUT, "robot", 1)
+    assert presence.poll() == ([], [])  # back from our outage: nobody lost, nobody new
+    clock.t += 10 * GRACE
+    assert presence.poll() == ([], [])
+    assert presence.gone_for("world") == 0.0
+
+
+def test_a_delete_then_a_put_on_a_steady_link_in_different_polls_is_a_new_process():
+    """A robot rejoining with --rejoin: its predecessor's token goes, its own comes REJOIN_PAUSE
+    later, both inside the news lag."""
+    session, clock, presence = team()
+    session.sample(DELETE, "robot", 2)
+    assert presence.poll() == ([], [])
+    clock.t += LINK_NEWS_LAG / 2
+    session.sample(PUT, "robot", 2)
+    assert presence.poll() == ([("robot", "2")], [("robot", "2")])
+    assert presence.gone_for("robot", 2) == 0.0  # up again
+    clock.t += LINK_NEWS_LAG
+    assert presence.poll() == ([], [])

@@ -259,15 +259,16 @@ class World:
         return targets
 
     def watch_liveliness(self, mid_tick: bool = False) -> None:
-        """Robots lost (token gone: at once when a link closes, else after the lease) and back
+        """Robots lost (token gone: 0.5 s after a link closes, else after the lease) and back
         (`robot_agent --rejoin`); broker outages; router outages (`ir2swarm.runtime.presence`)."""
         came, went = self.presence.poll()
         for note in self.presence.drain_notes():
             self.log(f"tick {self.tick}: {note}")
-        for role, ident in went + came:
+        # went before came: a member in both is one process gone and the next come
+        for (role, ident), gone in [(m, True) for m in went] + [(m, False) for m in came]:
             if not ident.isdigit():
                 continue
-            k, gone = int(ident), (role, ident) in went
+            k = int(ident)
             if role == "broker" and k == 0:
                 if gone and self.broker_up:
                     self.broker_up = False

@@ -2,12 +2,14 @@
 
 A token's DELETE means its process is gone only while we are linked to the router: when our own
 link drops (a router restart), every remote token reads as gone at once, and comes back when the
-link does and its owner has reconnected too. So a DELETE counts at once only while our link has
-held since the last poll and for `grace` seconds before it (then a PUT of the same token is a new
-process, e.g. a broker restarted by launch); one that arrives around an outage of ours counts
-only once the token has stayed away for `grace` seconds of router connectivity (back within that
-time: it was an outage, not a loss). `grace` must exceed the spread of the clients' reconnection
-times (`ir2swarm.runtime.session` retries every second at most).
+link does and its owner has reconnected too. So a DELETE on a steady link (held since the last
+poll and for `grace` seconds before it) counts once `LINK_NEWS_LAG` has passed with the link
+still steady: the DELETEs an outage of ours causes can be queued before the session says the link
+is down. A PUT of the same token in between is a new process (e.g. a broker restarted by launch).
+A DELETE around an outage of ours counts only once the token has stayed away for `grace` seconds
+of router connectivity (back within that time: it was an outage, not a loss). `grace` must exceed
+the spread of the clients' reconnection times (`ir2swarm.runtime.session` retries every second at
+most).
 """
 
 from __future__ import annotations
@@ -19,10 +21,13 @@ import zenoh
 from ir2swarm import wire
 
 Member = tuple[str, str]  # (role, id) as in the token key
+# s: how long a DELETE on a steady link waits for news of an outage of ours before it counts (a CI
+# run saw a robot take the world's DELETE for a loss in the poll just before the router's)
+LINK_NEWS_LAG = 0.5
 WORLD_STOP_WAIT = 0.5  # s: a world that ends cleanly sends `stop` just before its token goes
 # s: a rejoining robot waits this long between its predecessor's token going and declaring its own,
-# so the world (polling every tick, at most 50 ms apart; a DELETE on a steady link counts at once)
-# sees one process go and the next come rather than one token that never left
+# so the world (polling every tick, at most 50 ms apart) has its predecessor's DELETE before the
+# new PUT: one process gone and the next come, rather than one token that never left
 REJOIN_PAUSE = 0.5
 
 
@@ -40,7 +45,8 @@ class Presence:
         self._sub = session.liveliness().declare_subscriber(key_expr, zenoh.handlers.FifoChannel(1024), history=True)
         self.grace = grace
         self.up: set[Member] = set()
-        self._leaving: dict[Member, float] = {}  # member -> when its token went
+        self._leaving: dict[Member, float] = {}  # member -> when its token went (around an outage)
+        self._confirming: dict[Member, float] = {}  # member -> when its token went on a steady link
         self._gone_at: dict[Member, float] = {}  # member -> when it was reported gone (until it is back)
         now = clock()
         # linked from the start counts as linked for `grace` already: no outage of ours to blame
@@ -75,6 +81,10 @@ class Presence:
         steady = (linked and was_linked and self.outages == self._outages_polled
                   and now - self._linked_since >= self.grace)
         self._outages_polled = self.outages
+        if not steady:  # an outage of ours came after those DELETEs: they wait for the grace
+            for member, since in self._confirming.items():
+                self._leaving.setdefault(member, since)
+            self._confirming.clear()
         came: list[Member] = []
         went: list[Member] = []
         back: dict[str, float] = {}  # members back from our outage -> seconds after our link
@@ -84,17 +94,25 @@ class Presence:
                 continue
             if sample.kind == zenoh.SampleKind.PUT:
                 left = self._leaving.pop(member, None)
-                if left is None and member not in self.up:
+                if self._confirming.pop(member, None) is not None:  # gone and back on a steady link
+                    self.up.discard(member)
+                    went.append(member)
+                    came.append(member)
+                elif left is None and member not in self.up:
                     came.append(member)
                 elif left is not None and self._linked_since is not None:
                     back[f"{member[0]}-{member[1]}"] = now - max(left, self._linked_since)
                 self.up.add(member)
                 self._gone_at.pop(member, None)
             elif member in self.up and steady and member not in self._leaving:
+                self._confirming.setdefault(member, now)
+            elif member in self.up and member not in self._confirming:
+                self._leaving.setdefault(member, now)
+        for member, since in list(self._confirming.items()):
+            if now - since >= LINK_NEWS_LAG:  # steady all along (else moved to _leaving above)
+                del self._confirming[member]
                 self.up.discard(member)
                 went.append(member)
-            elif member in self.up:
-                self._leaving.setdefault(member, now)
         if self._linked_since is not None:
             for member, since in list(self._leaving.items()):
                 if now - max(since, self._linked_since) >= self.grace:
@@ -107,7 +125,8 @@ class Presence:
             self.notes.append(f"back from the outage: {', '.join(sorted(back))} "
                               f"(at most {max(back.values()):.1f} s after our link)")
         for member in went:
-            self._gone_at[member] = now
+            if member not in self.up:  # not gone and back in this poll
+                self._gone_at[member] = now
         return came, went
 
     def drain_notes(self) -> list[str]:
