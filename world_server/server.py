@@ -259,7 +259,7 @@ class World:
         return targets
 
     def watch_liveliness(self, mid_tick: bool = False) -> None:
-        """Robots lost (token gone: 0.5 s after a link closes, else after the lease) and back
+        """Robots lost (token gone: 0.25 s after a link closes, else after the lease) and back
         (`robot_agent --rejoin`); broker outages; router outages (`ir2swarm.runtime.presence`)."""
         came, went = self.presence.poll()
         for note in self.presence.drain_notes():

@@ -21,9 +21,11 @@ import zenoh
 from ir2swarm import wire
 
 Member = tuple[str, str]  # (role, id) as in the token key
-# s: how long a DELETE on a steady link waits for news of an outage of ours before it counts (a CI
-# run saw a robot take the world's DELETE for a loss in the poll just before the router's)
-LINK_NEWS_LAG = 0.5
+# s: how long a DELETE on a steady link waits for news of an outage of ours before it counts. A CI
+# run saw a robot take the world's DELETE for a loss in the poll just before the router's; on
+# loopback the two come within 1 ms of each other (8 router kills), so this leaves a wide margin
+# for a descheduled runtime thread while a SIGKILLed robot is still noticed well inside a second
+LINK_NEWS_LAG = 0.25
 WORLD_STOP_WAIT = 0.5  # s: a world that ends cleanly sends `stop` just before its token goes
 # s: a rejoining robot waits this long between its predecessor's token going and declaring its own,
 # so the world (polling every tick, at most 50 ms apart) has its predecessor's DELETE before the
