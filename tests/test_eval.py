@@ -136,8 +136,18 @@ def test_paired_comparison_matches_episodes_by_map_and_seed_and_pools_a_label():
     assert cells["Paired"] == "3" and cells["dD mean"] == f"{d.mean():+.1f}"
     assert cells["SE"] == f"{d.std(ddof=1) / np.sqrt(3):.1f}"
     assert (cells["Shorter"], cells["Longer"], cells["Successes"]) == ("2", "1", "2 vs 3")
+    assert (cells["Only ok"], cells["McNemar p"]) == ("0 vs 1", "1.000")  # one discordant episode
     assert cells["dD/D"] == f"{100 * (610 / 600 - 1):+.1f} %"
     assert paired_rows(pooled_by_label([ref_s0, run("other", [("q", 0, 1.0, True)])]))[1][2] == "0"  # nothing in common
+
+
+def test_mcnemar_p_is_the_exact_two_sided_binomial_tail_of_the_discordant_episodes():
+    from ir2swarm.eval.compare import mcnemar_p
+
+    assert mcnemar_p(0, 0) == 1.0 and mcnemar_p(5, 5) == 1.0
+    assert mcnemar_p(10, 0) == mcnemar_p(0, 10) == 2 / 2 ** 10
+    assert abs(mcnemar_p(8, 20) - 0.0357) < 5e-4  # corridor fresh seeds 11-15 of session 37
+    assert abs(mcnemar_p(28, 38) - 0.268) < 5e-3  # not significant: 66 discordant of 1500
 
 
 def test_cli_compare_paired_needs_two_labels(tiny_maps, tmp_path, capsys):

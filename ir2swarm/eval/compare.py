@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 
 
@@ -84,31 +85,45 @@ def _episode_key(ep: dict) -> tuple:
     return (ep.get("map"), ep.get("seed"))
 
 
+def mcnemar_p(only_a: int, only_b: int) -> float:
+    """Two-sided exact McNemar p-value: how likely so uneven a split of the discordant episodes
+    (one side succeeded, the other failed) is if both sides succeed equally often (a fair coin)."""
+    n, k = only_a + only_b, min(only_a, only_b)
+    if n == 0:
+        return 1.0
+    return min(1.0, 2 * sum(math.comb(n, i) for i in range(k + 1)) / 2 ** n)
+
+
 def paired_rows(groups: list[tuple[str, list[dict]]]) -> list[list[str]]:
     """Each group against the first on the episodes both ran (same map and seed): the mean of the
     per-episode difference in D (distance_max, failures included, as in distance_max_mean) with
     its standard error and a normal 95 % interval, the relative difference of the means, on how
-    many episodes each was shorter, and both success counts. Two planners' D on one map set differ
-    far less than D across maps, so pairing shows whether a gap in the means is more than noise."""
+    many episodes each was shorter, both success counts, the episodes only one side finished
+    ("Only ok": this one's, then the first's) and their exact McNemar p-value. Two planners' D on
+    one map set differ far less than D across maps, so pairing shows whether a gap in the means is
+    more than noise; the McNemar test does the same for success."""
     import numpy as np
 
     ref_label, ref_eps = groups[0]
     ref = {_episode_key(e): e for e in ref_eps}
     rows = [["Planner", "vs", "Paired", "dD mean", "SE", "95% interval", "dD/D", "Shorter", "Longer",
-             "Successes"]]
+             "Successes", "Only ok", "McNemar p"]]
     for label, eps in groups[1:]:
         pairs = [(ref[k], e) for e in eps if (k := _episode_key(e)) in ref]
         if not pairs:
-            rows.append([label, ref_label, "0", "-", "-", "-", "-", "-", "-", "-"])
+            rows.append([label, ref_label, "0", "-", "-", "-", "-", "-", "-", "-", "-", "-"])
             continue
         a = np.array([p[0]["distance_max"] for p in pairs], float)
         b = np.array([p[1]["distance_max"] for p in pairs], float)
         d = b - a
         se = float(d.std(ddof=1) / np.sqrt(len(d))) if len(d) > 1 else float("nan")
+        only_new = sum(bool(e["success"]) and not bool(r["success"]) for r, e in pairs)
+        only_ref = sum(bool(r["success"]) and not bool(e["success"]) for r, e in pairs)
         rows.append([
             label, ref_label, str(len(d)), f"{d.mean():+.1f}", f"{se:.1f}",
             f"[{d.mean() - 1.96 * se:+.0f}, {d.mean() + 1.96 * se:+.0f}]",
             f"{100 * (b.mean() / a.mean() - 1):+.1f} %", str(int((d < 0).sum())), str(int((d > 0).sum())),
             f"{sum(bool(p[1]['success']) for p in pairs)} vs {sum(bool(p[0]['success']) for p in pairs)}",
+            f"{only_new} vs {only_ref}", f"{mcnemar_p(only_new, only_ref):.3f}",
         ])
     return rows
