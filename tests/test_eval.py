@@ -11,7 +11,7 @@ from ir2swarm.maps import generate, save_png
 from ir2swarm.policy import ModelError
 
 EPISODE_FIELDS = {"map", "success", "steps", "distance", "distance_max", "explored", "map_area_std", "plan_ms",
-                  "connected_fraction", "distance_floor", "alone_max"}
+                  "connected_fraction", "distance_floor", "alone_max", "robots_done"}
 SUMMARY_FIELDS = {"success_rate", "steps_mean", "distance_max_mean", "distance_max_std", "plan_ms_median", "episodes"}
 
 
@@ -43,7 +43,7 @@ def test_nearest_finishes_tiny_maps_and_reports_every_field(tiny_maps):
         assert ep["success"] and ep["steps"] < 120
         assert len(ep["distance"]) == 3 and ep["distance_max"] == max(ep["distance"]) > 0
         assert 0 < ep["distance_floor"] <= ep["distance_max"]  # nobody beats the physical floor
-        assert min(ep["explored"]) >= 99.0
+        assert min(ep["explored"]) >= 99.0 and ep["robots_done"] == 3
         assert 0.0 <= ep["connected_fraction"] <= 1.0 and ep["plan_ms"] > 0
     assert result["summary"]["success_rate"] == 1.0
 
@@ -65,6 +65,25 @@ def test_alone_max_is_the_longest_stretch_any_robot_spent_without_a_link(link_ra
     assert ep["alone_max"] == want
     if expect == "recount":
         assert 0 < want < ep["steps"]  # the case exercises both resets and streaks
+
+
+def test_a_cut_short_episode_counts_the_robots_whose_own_map_is_complete_and_the_summary_sorts_failures():
+    from ir2swarm.eval.compare import comparison_rows
+    from ir2swarm.eval.harness import summarize
+
+    gt = generate("hybrid", 41, width=200, height=200)
+    cfg = load_config(overrides={"sim": {"n_robots": 3, "max_steps": 8, "sensor_range": 40},
+                                 "comms": {"model": "proximity", "range": 0.5}})
+    ep = run_episode(gt, "nearest", cfg, seed=2)
+    assert not ep["success"] and max(ep["explored"]) < 99.0 and ep["robots_done"] == 0  # % against a fraction
+    done = {**ep, "explored": [100.0, 100.0, 60.0], "robots_done": 2}  # the team had the map, one lacked it
+    ok = {**ep, "success": True, "robots_done": 3}
+    s = summarize([ep, done, done, ok])
+    assert (s["failed_unshared"], s["failed_unexplored"]) == (2, 1)
+    assert comparison_rows([("n", {"summary": s})])[1][-2] == "2/1"
+    old = {k: v for k, v in ep.items() if k != "robots_done"}  # a JSON from before the field
+    assert summarize([old, ok])["failed_unshared"] is None and summarize([ok])["failed_unshared"] == 0
+    assert comparison_rows([("n", {"summary": summarize([old])})])[1][-2] == "-"
 
 
 def test_results_do_not_depend_on_the_number_of_workers(tiny_maps):

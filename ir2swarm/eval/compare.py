@@ -18,7 +18,7 @@ def label_of(result: dict, path: str) -> str:
 
 
 def comparison_rows(results: list[tuple[str, dict]]) -> list[list[str]]:
-    rows = [["Planner", "Episodes", "S(%)", "Steps", "D (cells)", "D success-only", "D/floor", "Map std (%)", "Connected", "Alone max", "Plan ms"]]
+    rows = [["Planner", "Episodes", "S(%)", "Steps", "D (cells)", "D success-only", "D/floor", "Map std (%)", "Connected", "Alone max", "Failed unshared/unexplored", "Plan ms"]]
     for label, res in results:
         s = res["summary"]
         rows.append([
@@ -32,6 +32,7 @@ def comparison_rows(results: list[tuple[str, dict]]) -> list[list[str]]:
             _fmt(s.get("map_area_std_mean"), 2),
             _fmt(s.get("connected_fraction_mean"), 2),
             _fmt(s.get("alone_max_mean"), 1),
+            "-" if s.get("failed_unshared") is None else f"{s['failed_unshared']}/{s['failed_unexplored']}",
             _fmt(s["plan_ms_median"], 2),
         ])
     return rows

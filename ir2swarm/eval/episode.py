@@ -87,6 +87,9 @@ def run_episode(gt: GroundTruth, planner: str, cfg: Config, seed: int,
         # no team can finish with D below this (see ir2swarm.eval.floor)
         "distance_floor": round(distance_floor(gt.free, gt.start, cfg.sim.sensor_range), 2),
         "explored": explored,
+        # robots whose own map is complete: on a failure, some but not all means the team had the
+        # map and did not share it in time; none means it ran out of time exploring
+        "robots_done": sum(e >= cfg.sim.done_fraction for e in info.explored),
         "explored_self": explored_self,
         "map_area_std": float(np.std(explored_self)),
         "plan_ms": statistics.median(plan_ms) if plan_ms else 0.0,

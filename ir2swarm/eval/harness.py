@@ -74,7 +74,18 @@ def summarize(episodes: list[dict]) -> dict:
         "alone_max_mean": _mean_of(episodes, "alone_max"),
         "plan_ms_median": statistics.median(e["plan_ms"] for e in episodes),
         "collisions": sum(e.get("collisions", 0) for e in episodes),
+        **_failure_kinds(episodes),
     }
+
+
+def _failure_kinds(episodes: list[dict]) -> dict:
+    """Failed episodes by kind: "unshared" where some robot's map was complete (a teammate never
+    got it in time), "unexplored" where none was. Older JSONs lack robots_done: None for both."""
+    failed = [e for e in episodes if not e["success"]]
+    if any("robots_done" not in e for e in failed):
+        return {"failed_unshared": None, "failed_unexplored": None}
+    unshared = sum(e["robots_done"] > 0 for e in failed)
+    return {"failed_unshared": unshared, "failed_unexplored": len(failed) - unshared}
 
 
 def _mean_of(episodes: list[dict], key: str) -> float | None:
