@@ -644,3 +644,47 @@ def test_ir2_unpack_sends_a_robot_next_to_a_linked_lower_id_teammate_to_its_own_
     assert prep_of(planner(1, unpack=0), (100, 13), (106, 13)).unpack_slot == -1
     late = planner(1, after=3)  # only after three decisions in a row next to it
     assert [prep_of(late, (100, 13), (106, 13), step=t).unpack_slot >= 0 for t in (1, 2, 3)] == [False, False, True]
+
+
+@pytest.mark.parametrize("shape", ["straight", "bend"])
+def test_ir2_ride_takes_a_move_through_known_ground_on_along_the_way_it_heads_in_sight(shape):
+    """`ride`: a move of the network drives on along the graph path toward where it heads, to the
+    farthest node within `ride` cells in a clear straight line; the hop split still cuts it near
+    frontier (`split_radius`), a move toward nothing to explore stays as it was, and the shared
+    heading does not change."""
+    from ir2swarm.belief import FREE
+    from ir2swarm.graph import segments_clear
+
+    if shape == "straight":
+        b = corridor_belief(known_to=200)  # frontier at the east end only, 100 cells away
+    else:  # east along rows 10-16 to x=150, then south down columns 144-150 to a frontier at y=120
+        b = Belief((140, 200))
+        rows, cols = np.mgrid[9:121, 0:152]  # known: the L free, the rest of this box wall
+        free = (rows >= 10) & (((rows < 17) & (cols >= 1) & (cols < 151)) | ((cols >= 144) & (cols < 151)))
+        b.observe(rows.ravel(), cols.ravel(), ~free.ravel())  # below row 120 unknown: the frontier
+    here = np.array([100, 13])
+    v = RobotView(0, 2, 1, here, b, {}, [])
+
+    def next_east(x):  # the lattice neighbour one step east, not a long global edge
+        return int(np.argmin(np.where(x > here[0], x, np.inf)))
+
+    def move(ride, slot_of=next_east, split_radius=70.0):
+        p = make_planner("ir2", 0, 2, b.shape, {"checkpoint": "unused", "map_surplus": "off", "ride": ride,
+                                               "split_radius": split_radius})
+        prep = p.prepare(v)
+        slots = np.flatnonzero(prep.obs.neighbor_mask[1:]) + 1
+        slot = int(slots[slot_of(prep.graph.xy[prep.obs.neighbor_indices[slots], 0])])
+        d = p.act(v, prep, slot)
+        return np.asarray(d.target), d.intent["heading"], prep.graph.xy[prep.obs.neighbor_indices[slot]]
+
+    off, heading_off, node = move(0.0)
+    on, heading_on, _ = move(80.0)
+    assert np.array_equal(off, node) and heading_on == heading_off and heading_on[0] > 130
+    assert on[0] > node[0] + 13 and np.hypot(*(on - here)) <= 80.0  # on down the corridor, within reach
+    assert segments_clear(b.grid == FREE, here[None], on[None].astype(np.int64)).all()
+    if shape == "bend":
+        assert on[1] <= 20 and on[0] <= 150  # not past the corner it cannot see round
+    cut, _, _ = move(80.0, split_radius=0.0)  # split everywhere: no longer than a hop
+    assert np.hypot(*(cut - here)) <= 1.25 * 1.5 * 13 + 1
+    west, heading_west, west_node = move(80.0, slot_of=np.argmin)  # westmost: away from the only frontier
+    assert heading_west is None and np.array_equal(west, west_node)
