@@ -33,8 +33,7 @@ from ir2swarm.belief import FREE
 from ir2swarm.graph import CombinedGraph
 from ir2swarm.observation import FEATURES, Observation, ObservationParams, nearest_sq_distance
 from ir2swarm.planners.base import Decision, RobotView, check_params
-from ir2swarm.graph import segments_clear
-from ir2swarm.planners.common import MOTION_DEFAULTS, GraphPlanner, path_nodes, search_post, search_posts
+from ir2swarm.planners.common import MOTION_DEFAULTS, GraphPlanner, search_post, search_posts
 from ir2swarm.planners.pursuit import frontier_clusters, nearest_chain, reachable_nearest
 from ir2swarm.policy import GraphInput, collate, from_observation, load_model
 from ir2swarm.policy.batch import INPUT_FEATURES
@@ -220,16 +219,6 @@ DEFAULTS = {
     # team with one front left (all utility up one passage), which no allocation splits.
     "unpack": 0,
     "unpack_after": 1,
-    # Riding through known ground (0 = off): a move to a node with no utility drives instead to the
-    # farthest node of the graph path on toward where the move heads (`heading`) that lies within
-    # this many cells in a clear straight line, stopping at the first node with utility; the hop
-    # split (`split_radius`) then cuts it near frontier only. The network picks among the kNN
-    # neighbours of its node, 13-26 cells away on 640-cell maps, so it crosses explored ground
-    # one lattice step per decision, while pursuit follows its planned route over the sparse
-    # graph's long edges: on the corridor episodes both finished (1428 maps, seeds 0, 2-15) the
-    # policy took 6.7 +- 0.4 steps more than pursuit at level D, and under the 196-step limit
-    # that is where its extra failures come from (16 with no robot's map complete against 7).
-    "ride": 0.0,
 }
 
 
@@ -575,29 +564,12 @@ class IR2Planner(GraphPlanner):
         if node < 0:
             raise ValueError(f"slot {slot} is empty")
         self._decisions = [*self._decisions[-1:], ((int(view.position[0]), int(view.position[1])), prep.belief_version)]
-        goal = heading_node(prep.graph, prep.obs, node)
-        self.goal = None if goal is None else self.waypoint(prep.graph, goal)
+        self.goal = heading(prep.graph, prep.obs, node)
         intent = {"heading": list(self.goal) if self.goal is not None else None}
         if self.knobs["handover"]:
             intent["frontier"] = shared_frontier(view)
             intent["handover"] = self.handover_to if prep.handover_slot >= 0 else None
-        if self.knobs["ride"] > 0 and goal is not None:
-            node = self.ride_end(prep.graph, node, goal, view.position)
         return Decision(self.drive_to(view.position, self.waypoint(prep.graph, node)), intent)
-
-    def ride_end(self, g: CombinedGraph, node: int, goal: int, position) -> int:
-        """Where a move to `node` heading for `goal` ends with `ride`: the farthest node along the
-        graph path node -> goal within `ride` cells of the robot in a clear straight line (`node`
-        where none is)."""
-        _, pred = g.dijkstra(goal)
-        here = np.asarray(position[:2], dtype=np.int64)[None]
-        end = node
-        for p in path_nodes(pred, goal, node)[::-1][1:]:
-            xy = g.xy[p : p + 1].astype(np.int64)
-            if np.hypot(*(xy - here)[0]) > self.knobs["ride"] or not segments_clear(self.graph.free, here, xy).all():
-                break
-            end = p
-        return end
 
     def closed_slots(self, prep: Prepared) -> list[int]:
         """Open slots this robot may not take now: every slot but the handover's (`handover`), or
@@ -740,12 +712,6 @@ def stay_is_owed(obs: Observation) -> bool:
 
 
 def heading(g: CombinedGraph, obs: Observation, node: int) -> tuple[int, int] | None:
-    """The cell of `heading_node` (None where it is None)."""
-    best = heading_node(g, obs, node)
-    return None if best is None else (int(g.xy[best, 0]), int(g.xy[best, 1]))
-
-
-def heading_node(g: CombinedGraph, obs: Observation, node: int) -> int | None:
     """Where a move to `node` heads, shared with teammates as intent["heading"]: of the
     nodes with utility not visited yet that the move brings closer (along the graph), the one with
     the best utility per distance (nearest's score: sqrt(utility) / (distance + 10)); None when the
@@ -767,4 +733,5 @@ def heading_node(g: CombinedGraph, obs: Observation, node: int) -> int | None:
     if not closer.any():
         return None
     score = np.where(closer, np.sqrt(np.maximum(g.utility, 0)) / (d_cur + 10.0), -np.inf)
-    return int(np.argmax(score))
+    best = int(np.argmax(score))
+    return int(g.xy[best, 0]), int(g.xy[best, 1])
