@@ -644,24 +644,3 @@ def test_ir2_unpack_sends_a_robot_next_to_a_linked_lower_id_teammate_to_its_own_
     assert prep_of(planner(1, unpack=0), (100, 13), (106, 13)).unpack_slot == -1
     late = planner(1, after=3)  # only after three decisions in a row next to it
     assert [prep_of(late, (100, 13), (106, 13), step=t).unpack_slot >= 0 for t in (1, 2, 3)] == [False, False, True]
-
-
-def test_ir2_stretch_drives_a_short_move_on_along_its_line_to_max_hop_in_known_free_space():
-    """`stretch`: a move shorter than max_hop (and at least half a spacing) ends max_hop cells out
-    along the same line where that segment is known free; otherwise, and with it off, unchanged."""
-    b = corridor_belief(known_to=200)
-
-    def planner(stretch):
-        p = make_planner("ir2", 0, 2, b.shape, {"checkpoint": "unused", "map_surplus": "off", "stretch": stretch})
-        p.prepare(RobotView(0, 2, 1, np.array([100, 13]), b, {}, []))
-        return p
-
-    p, off = planner(True), planner(False)
-    hop = p.max_hop
-    assert 0.5 * p.graph.params.node_spacing <= 8 < hop
-    assert off.drive_to((100, 13), (108, 13)) == (108, 13)
-    assert p.drive_to((100, 13), (108, 13)) == (100 + round(hop), 13)  # on along the corridor
-    assert p.drive_to((100, 13), (92, 13)) == (100 - round(hop), 13)
-    assert p.drive_to((100, 13), (102, 13)) == (102, 13)  # too short to read a direction from
-    assert p.drive_to((195, 13), (199, 13)) == (199, 13)  # past x=199 is unknown
-    assert p.drive_to((100, 13), (105, 16)) == (105, 16)  # the line leaves the corridor

@@ -33,7 +33,6 @@ from ir2swarm.belief import FREE
 from ir2swarm.graph import CombinedGraph
 from ir2swarm.observation import FEATURES, Observation, ObservationParams, nearest_sq_distance
 from ir2swarm.planners.base import Decision, RobotView, check_params
-from ir2swarm.graph import segments_clear
 from ir2swarm.planners.common import MOTION_DEFAULTS, GraphPlanner, search_post, search_posts
 from ir2swarm.planners.pursuit import frontier_clusters, nearest_chain, reachable_nearest
 from ir2swarm.policy import GraphInput, collate, from_observation, load_model
@@ -220,9 +219,6 @@ DEFAULTS = {
     # team with one front left (all utility up one passage), which no allocation splits.
     "unpack": 0,
     "unpack_after": 1,
-    # Stretch (off): a move of at least half a node spacing but shorter than max_hop drives on
-    # along the same line to max_hop cells where that stays in known free space.
-    "stretch": False,
 }
 
 
@@ -637,22 +633,7 @@ class IR2Planner(GraphPlanner):
             return None
         self.route = [node_xy]
         self._cap_hop(here)
-        if self.knobs["stretch"]:
-            self.route[0] = self.stretched(here, self.route[0])
         return self.route[0]
-
-    def stretched(self, here: tuple[int, int], target: tuple[int, int]) -> tuple[int, int]:
-        a, b = np.asarray(here, dtype=float), np.asarray(target, dtype=float)
-        length = float(np.hypot(*(b - a)))
-        if not 0.5 * self.graph.params.node_spacing <= length < self.max_hop:
-            return target
-        end = np.floor(a + (b - a) * (self.max_hop / length) + 0.5).astype(np.int64)
-        h, w = self.graph.free.shape
-        if not (0 <= end[0] < w and 0 <= end[1] < h):
-            return target
-        if not segments_clear(self.graph.free, a.astype(np.int64)[None], end[None]).all():
-            return target
-        return int(end[0]), int(end[1])
 
 
 def slot_toward(g: CombinedGraph, obs: Observation, target: int) -> int:
