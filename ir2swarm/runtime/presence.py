@@ -8,7 +8,7 @@ still steady: the DELETEs an outage of ours causes can be queued before the sess
 is down. A PUT of the same token in between is a new process (e.g. a broker restarted by launch).
 A DELETE around an outage of ours counts only once the token has stayed away for `grace` seconds
 of router connectivity (back within that time: it was an outage, not a loss). `grace` must exceed
-the spread of the clients' reconnection times (`ir2swarm.runtime.session` retries every second at
+the spread of the clients' reconnection times (`ir2swarm.runtime.session` retries every 0.5 s at
 most).
 """
 
