@@ -40,6 +40,8 @@ for seed in sys.argv[4:]:
         s_new.append(bool(a["success"]))
         s_base.append(bool(b["success"]))
     used.append(seed)
+if not d:
+    sys.exit(f"no seed of {' '.join(sys.argv[4:])} has both files ({new}, {base}, {preset})")
 d = np.array(d)
 only_new = sum(a and not b for a, b in zip(s_new, s_base))
 only_base = sum(b and not a for a, b in zip(s_new, s_base))
