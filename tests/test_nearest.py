@@ -611,6 +611,37 @@ def test_ir2_spread_pushes_a_robot_off_the_linked_lower_id_teammate_it_stands_ne
     assert prep_of(1, spread=0.0)[1].spread_penalty is None
 
 
+def test_ir2_spread_by_heading_pushes_a_robot_off_the_way_its_linked_lower_id_teammate_heads():
+    """`spread_mode: heading` scores each slot by how far its move points the way the teammate
+    heads (its shared heading, else its position): spread * max(0, cos). Here the teammate stands
+    west of us and heads east, so the east slots are pushed (the "near" mode would push the west
+    ones, nearer the teammate), west ones not at all; an unknown mode is a ConfigError."""
+    from ir2swarm.config import ConfigError
+
+    b = corridor_belief(length=200, known_to=100, close_left=False)  # frontier at both ends
+    here, mate = np.array([50, 13]), np.array([44, 13])
+
+    def prep_of(heading):
+        p = make_planner("ir2", 1, 2, b.shape, {"checkpoint": "unused", "map_surplus": "off", "spread": 2.0,
+                                               "spread_near": 30.0, "spread_mode": "heading"})
+        rec = {0: TeammateRecord(mate.copy(), 1, 0, {"heading": heading})}
+        return p, p.prepare(RobotView(1, 2, 1, here.copy(), b, rec, [0]))
+
+    p, prep = prep_of([95, 13])
+    nodes, open_ = prep.obs.neighbor_indices, np.flatnonzero(prep.obs.neighbor_mask)
+    dx = prep.graph.xy[nodes[open_], 0] - here[0]
+    pen = prep.spread_penalty[open_]
+    assert (dx > 0).any() and (dx < 0).any()
+    assert np.all(pen[dx < 0] == 0) and np.all(pen[dx > 0] > 1.5)  # along the corridor: cos ~ 1
+    logits = p.allowed(torch.zeros(len(nodes)), prep)[open_]
+    assert logits[dx > 0].max() < logits[dx < 0].min()  # the other way wins
+    _, prep = prep_of(None)  # no heading shared: its position, west of us, is the way it heads
+    pen = prep.spread_penalty[open_]
+    assert np.all(pen[dx > 0] == 0) and np.all(pen[dx < 0] > 1.5)
+    with pytest.raises(ConfigError):
+        make_planner("ir2", 1, 2, b.shape, {"checkpoint": "unused", "spread_mode": "far"})
+
+
 def test_ir2_unpack_sends_a_robot_next_to_a_linked_lower_id_teammate_to_its_own_viewpoint():
     """Linked robots on one node see one merged graph and a greedy policy sends them the same way
     (corridor map 73 of eval seed 2: four robots on one cell for 60 steps). `unpack` drives the

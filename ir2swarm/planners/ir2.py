@@ -203,6 +203,12 @@ DEFAULTS = {
     "spread": 1.0,
     "spread_radius": 30.0,
     "spread_near": 15.0,
+    # How `spread` scores a slot: "near", by its node's distance to the teammate (above);
+    # "heading", by how far the move points the way the teammate heads: spread * max(0, cos),
+    # cos between the move and the way from here to the teammate's shared heading (its position
+    # when it shared none). "near" pushes hardest toward the slots farthest off the teammate,
+    # which are the longest moves.
+    "spread_mode": "near",
     # Unpacking (0 = off): a robot within `spread_near` cells of a linked lower-id teammate drives
     # for up to this many decisions to the viewpoint the team's greedy allocation gives it
     # (`allocated_viewpoint`, pursuit's allocation from this robot's graph and the poses and
@@ -259,6 +265,8 @@ class IR2Planner(GraphPlanner):
             raise ConfigError(f"planner.map_surplus: expected model, on or off, got {self.knobs['map_surplus']!r}")
         if self.knobs["backtrack"] not in ("open", "once", "closed"):
             raise ConfigError(f"planner.backtrack: expected open, once or closed, got {self.knobs['backtrack']!r}")
+        if self.knobs["spread_mode"] not in ("near", "heading"):
+            raise ConfigError(f"planner.spread_mode: expected near or heading, got {self.knobs['spread_mode']!r}")
         self.check_post_region("handover_post_region", self.knobs["handover_post_region"])
         self.check_post_cover("handover_post_cover", self.knobs["handover_post_cover"])
         if self.knobs["return_to"] not in ("posts", "contact"):
@@ -369,6 +377,19 @@ class IR2Planner(GraphPlanner):
             self._unpack = {"id": int(g.ids[target]), "until": view.step + hold}
         return slot
 
+    def lower_id_headings(self, view: RobotView) -> list:
+        """Where each linked lower-id teammate within `spread_near` heads: its shared heading, or
+        its position when it shared none."""
+        here = np.asarray(view.position[:2], float)
+        out = []
+        for j in view.connected:
+            rec = view.teammates.get(j) if j < self.robot_id else None
+            if rec is None or np.hypot(*(np.asarray(rec.position[:2], float) - here)) > float(self.knobs["spread_near"]):
+                continue
+            h = (rec.intent or {}).get("heading")
+            out.append(h if h is not None else rec.position[:2])
+        return out
+
     def next_to_lower_id(self, view: RobotView) -> list:
         """Positions of the linked teammates with a lower id within `spread_near` cells."""
         here = np.asarray(view.position[:2], float)
@@ -459,6 +480,17 @@ class IR2Planner(GraphPlanner):
             return None
         nodes = obs.neighbor_indices
         xy = obs.node_xy[np.where(nodes >= 0, nodes, 0)].astype(float)
+        if self.knobs["spread_mode"] == "heading":
+            here = np.asarray(view.position[:2], float)
+            move = xy - here
+            ways = [np.asarray(h, float) - here for h in self.lower_id_headings(view)]
+            ways = [w / n for w in ways if (n := np.hypot(*w)) > 1e-6]
+            if not ways:
+                return None
+            length = np.maximum(np.hypot(move[:, 0], move[:, 1]), 1e-6)
+            cos = np.max([(move @ w) / length for w in ways], axis=0)
+            penalty = beta * np.clip(cos, 0.0, None)
+            return np.where((nodes >= 0) & (length > 1e-3), penalty, 0.0)
         d = np.sqrt(nearest_sq_distance(xy, np.asarray(mates)))
         penalty = beta * np.clip(1.0 - d / float(self.knobs["spread_radius"]), 0.0, None)
         return np.where(nodes >= 0, penalty, 0.0)
