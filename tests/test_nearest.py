@@ -675,3 +675,41 @@ def test_ir2_unpack_sends_a_robot_next_to_a_linked_lower_id_teammate_to_its_own_
     assert prep_of(planner(1, unpack=0), (100, 13), (106, 13)).unpack_slot == -1
     late = planner(1, after=3)  # only after three decisions in a row next to it
     assert [prep_of(late, (100, 13), (106, 13), step=t).unpack_slot >= 0 for t in (1, 2, 3)] == [False, False, True]
+
+
+def test_ir2_late_stretch_drives_short_moves_on_to_max_hop_only_from_its_step():
+    """`late_stretch`: from that step on, a move shorter than max_hop (and at least half a spacing)
+    ends max_hop cells out along the same line where that segment is known free; before that step,
+    and with it off, the move is the policy's own."""
+    b = corridor_belief(known_to=200)
+
+    def planner(late):
+        p = make_planner("ir2", 0, 2, b.shape, {"map_surplus": "off", "late_stretch": late})
+        p.prepare(RobotView(0, 2, 1, np.array([100, 13]), b, {}, []))
+        return p
+
+    p = planner(50)
+    hop = p.max_hop
+    assert 0.5 * p.graph.params.node_spacing <= 8 < hop
+    assert p.stretched((100, 13), (108, 13)) == (100 + round(hop), 13)  # on along the corridor
+    assert p.stretched((100, 13), (92, 13)) == (100 - round(hop), 13)
+    assert p.stretched((100, 13), (102, 13)) == (102, 13)  # too short to read a direction from
+    assert p.stretched((195, 13), (199, 13)) == (199, 13)  # past x=199 is unknown
+    assert p.stretched((100, 13), (105, 16)) == (105, 16)  # the line leaves the corridor
+    # whole decisions: the same robot, map and a short move's slot at step 49 and 50, and off
+    def act(late, step):
+        q = make_planner("ir2", 0, 2, b.shape, {"map_surplus": "off", "late_stretch": late})
+        v = view(b, (100, 13), step=step)
+        prep = q.prepare(v)
+        xy = prep.obs.node_xy[np.maximum(prep.obs.neighbor_indices, 0)]
+        length = np.hypot(xy[:, 0] - 100, xy[:, 1] - 13)
+        short = (prep.obs.neighbor_indices >= 0) & (length >= 0.5 * q.graph.params.node_spacing) & (length < hop - 1)
+        short &= np.abs(xy[:, 1] - 13) <= 1  # along the corridor
+        assert short.any()
+        return q.act(v, prep, int(np.flatnonzero(short)[0])).target
+
+    assert act(0, 60) == act(50, 49)
+    assert np.hypot(act(0, 60)[0] - 100, act(0, 60)[1] - 13) < hop - 1
+    assert act(50, 50) == p.stretched((100, 13), act(0, 60)) != act(0, 60)
+    with pytest.raises(Exception, match="late_stretch"):
+        make_planner("ir2", 0, 2, b.shape, {"late_stretch": -1})

@@ -30,7 +30,7 @@ import torch
 
 from ir2swarm.allocation import allocated_viewpoint
 from ir2swarm.belief import FREE
-from ir2swarm.graph import CombinedGraph
+from ir2swarm.graph import CombinedGraph, segments_clear
 from ir2swarm.observation import FEATURES, Observation, ObservationParams, nearest_sq_distance
 from ir2swarm.planners.base import Decision, RobotView, check_params
 from ir2swarm.planners.common import MOTION_DEFAULTS, GraphPlanner, search_post, search_posts
@@ -225,6 +225,12 @@ DEFAULTS = {
     # team with one front left (all utility up one passage), which no allocation splits.
     "unpack": 0,
     "unpack_after": 1,
+    # Late stretch (0 = off): from this step of the episode on, a move of at least half a node
+    # spacing but shorter than max_hop drives on along its line to max_hop cells where that stays
+    # in known free space. Session 38's `stretch` on every move cut corridor steps by 18 at +64
+    # cells of D; an episode that runs long is the one that fails at the step budget, so late
+    # only trades distance for pace where pace decides success.
+    "late_stretch": 0,
 }
 
 
@@ -265,6 +271,8 @@ class IR2Planner(GraphPlanner):
             raise ConfigError(f"planner.map_surplus: expected model, on or off, got {self.knobs['map_surplus']!r}")
         if self.knobs["backtrack"] not in ("open", "once", "closed"):
             raise ConfigError(f"planner.backtrack: expected open, once or closed, got {self.knobs['backtrack']!r}")
+        if int(self.knobs["late_stretch"]) < 0:
+            raise ConfigError(f"planner.late_stretch: expected a step >= 0 (0 = off), got {self.knobs['late_stretch']!r}")
         if self.knobs["spread_mode"] not in ("near", "heading"):
             raise ConfigError(f"planner.spread_mode: expected near or heading, got {self.knobs['spread_mode']!r}")
         self.check_post_region("handover_post_region", self.knobs["handover_post_region"])
@@ -601,7 +609,11 @@ class IR2Planner(GraphPlanner):
         if self.knobs["handover"]:
             intent["frontier"] = shared_frontier(view)
             intent["handover"] = self.handover_to if prep.handover_slot >= 0 else None
-        return Decision(self.drive_to(view.position, self.waypoint(prep.graph, node)), intent)
+        target = self.drive_to(view.position, self.waypoint(prep.graph, node))
+        late = int(self.knobs["late_stretch"])
+        if target is not None and late > 0 and view.step >= late:
+            target = self.route[0] = self.stretched((int(view.position[0]), int(view.position[1])), target)
+        return Decision(target, intent)
 
     def closed_slots(self, prep: Prepared) -> list[int]:
         """Open slots this robot may not take now: every slot but the handover's (`handover`), or
@@ -666,6 +678,21 @@ class IR2Planner(GraphPlanner):
         self.route = [node_xy]
         self._cap_hop(here)
         return self.route[0]
+
+    def stretched(self, here: tuple[int, int], target: tuple[int, int]) -> tuple[int, int]:
+        """`target` moved on along the line from `here` to max_hop cells out, where the move is at
+        least half a node spacing, shorter than max_hop, and the longer segment is known free."""
+        a, b = np.asarray(here, dtype=float), np.asarray(target, dtype=float)
+        length = float(np.hypot(*(b - a)))
+        if not 0.5 * self.graph.params.node_spacing <= length < self.max_hop:
+            return target
+        end = np.floor(a + (b - a) * (self.max_hop / length) + 0.5).astype(np.int64)
+        h, w = self.graph.free.shape
+        if not (0 <= end[0] < w and 0 <= end[1] < h):
+            return target
+        if not segments_clear(self.graph.free, a.astype(np.int64)[None], end[None]).all():
+            return target
+        return int(end[0]), int(end[1])
 
 
 def slot_toward(g: CombinedGraph, obs: Observation, target: int) -> int:
