@@ -207,7 +207,8 @@ DEFAULTS = {
     # "heading", by how far the move points the way the teammate heads: spread * max(0, cos),
     # cos between the move and the way from here to the teammate's shared heading (its position
     # when it shared none). "near" pushes hardest toward the slots farthest off the teammate,
-    # which are the longest moves.
+    # which are the longest moves. Session 39, corridor seeds 0 and 2, spread 3 / near 30:
+    # heading +150.4 +- 35.9 cells against the default at the same 98 % (more steps, too).
     "spread_mode": "near",
     # Unpacking (0 = off): a robot within `spread_near` cells of a linked lower-id teammate drives
     # for up to this many decisions to the viewpoint the team's greedy allocation gives it
@@ -229,7 +230,8 @@ DEFAULTS = {
     # spacing but shorter than max_hop drives on along its line to max_hop cells where that stays
     # in known free space. Session 38's `stretch` on every move cut corridor steps by 18 at +64
     # cells of D; an episode that runs long is the one that fails at the step budget, so late
-    # only trades distance for pace where pace decides success.
+    # only trades distance for pace where pace decides success. Session 39, 150 on corridor
+    # seeds 0 and 2: +17.4 +- 9.6 cells, 97.5 % against 98.0 %: the failures are long splits.
     "late_stretch": 0,
 }
 
