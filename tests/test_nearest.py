@@ -713,3 +713,27 @@ def test_ir2_late_stretch_drives_short_moves_on_to_max_hop_only_from_its_step():
     assert act(50, 50) == p.stretched((100, 13), act(0, 60)) != act(0, 60)
     with pytest.raises(Exception, match="late_stretch"):
         make_planner("ir2", 0, 2, b.shape, {"late_stretch": -1})
+
+
+def test_ir2_opening_drives_every_robot_to_its_allocated_viewpoint_for_the_first_steps():
+    """`opening`: before that step every robot, the lower id too and with nobody next to it, takes
+    the slot toward the viewpoint the team's allocation gives it; from that step on, and with it
+    off, the policy decides."""
+    b = corridor_belief(length=300, known_to=200, close_left=False)  # frontier at both ends only
+
+    def prep_of(robot_id, here, mate_xy, step=1, opening=10):
+        p = make_planner("ir2", robot_id, 2, b.shape, {"map_surplus": "off", "opening": opening})
+        rec = {1 - robot_id: TeammateRecord(np.array(mate_xy), step, 0, {})}
+        return p.prepare(RobotView(robot_id, 2, step, np.array(here), b, rec, [1 - robot_id]))
+
+    def heading_x(prep):
+        slot = prep.unpack_slot
+        return None if slot < 0 else prep.graph.xy[prep.obs.neighbor_indices[slot], 0]
+
+    assert heading_x(prep_of(1, (100, 13), (140, 13))) < 100  # the teammate east of us has the east end
+    assert heading_x(prep_of(0, (140, 13), (100, 13))) > 140  # the lower id is sent too
+    assert heading_x(prep_of(0, (100, 13), (140, 13), step=9)) < 100
+    assert prep_of(0, (100, 13), (140, 13), step=10).unpack_slot == -1  # the opening is over
+    assert prep_of(1, (100, 13), (140, 13), opening=0).unpack_slot == -1
+    with pytest.raises(Exception, match="opening"):
+        make_planner("ir2", 0, 2, b.shape, {"opening": -1})

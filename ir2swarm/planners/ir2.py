@@ -226,6 +226,12 @@ DEFAULTS = {
     # team with one front left (all utility up one passage), which no allocation splits.
     "unpack": 0,
     "unpack_after": 1,
+    # Opening (0 = off): for the first this many steps of the episode every robot drives to the
+    # viewpoint the team's greedy allocation gives it (as `unpack` does, from the start block).
+    # Session 39: the corridor splits that leave a robot alone for 150+ steps begin at steps 4-12,
+    # mostly with one robot leaving the whole team of four (3 + 1), where pursuit's allocation
+    # first splits the team in pairs.
+    "opening": 0,
     # Late stretch (0 = off): from this step of the episode on, a move of at least half a node
     # spacing but shorter than max_hop drives on along its line to max_hop cells where that stays
     # in known free space. Session 38's `stretch` on every move cut corridor steps by 18 at +64
@@ -273,6 +279,8 @@ class IR2Planner(GraphPlanner):
             raise ConfigError(f"planner.map_surplus: expected model, on or off, got {self.knobs['map_surplus']!r}")
         if self.knobs["backtrack"] not in ("open", "once", "closed"):
             raise ConfigError(f"planner.backtrack: expected open, once or closed, got {self.knobs['backtrack']!r}")
+        if int(self.knobs["opening"]) < 0:
+            raise ConfigError(f"planner.opening: expected a step count >= 0 (0 = off), got {self.knobs['opening']!r}")
         if int(self.knobs["late_stretch"]) < 0:
             raise ConfigError(f"planner.late_stretch: expected a step >= 0 (0 = off), got {self.knobs['late_stretch']!r}")
         if self.knobs["spread_mode"] not in ("near", "heading"):
@@ -363,10 +371,10 @@ class IR2Planner(GraphPlanner):
     def unpack_slot(self, g: CombinedGraph, obs: Observation, view: RobotView) -> int:
         """The slot toward the viewpoint the team's allocation gives this robot while it stands
         next to a linked lower-id teammate, and on until it gets there (`unpack`), else -1."""
-        hold = int(self.knobs["unpack"])
-        if hold <= 0:
+        hold, opening = int(self.knobs["unpack"]), view.step < int(self.knobs["opening"])
+        if hold <= 0 and not opening:
             return -1
-        self._packed = self._packed + 1 if self.next_to_lower_id(view) else 0
+        self._packed = self._packed + 1 if hold > 0 and self.next_to_lower_id(view) else 0
         cur = int(obs.current_index)
         drive = self._unpack
         if drive is not None:
@@ -376,7 +384,7 @@ class IR2Planner(GraphPlanner):
                 if slot >= 0:
                     return slot
             self._unpack = None
-        if not obs.neighbor_mask[1:].any() or self._packed < self.knobs["unpack_after"]:
+        if not obs.neighbor_mask[1:].any() or not (opening or hold > 0 and self._packed >= self.knobs["unpack_after"]):
             return -1
         target, _ = allocated_viewpoint(g, cur, self.believed, view.connected, self.robot_id, self.goal, view.step,
                                         self.visited_ids(), self.obs_params)
@@ -384,7 +392,7 @@ class IR2Planner(GraphPlanner):
             return -1
         slot = slot_toward(g, obs, target)
         if slot >= 0:
-            self._unpack = {"id": int(g.ids[target]), "until": view.step + hold}
+            self._unpack = {"id": int(g.ids[target]), "until": max(view.step + hold, int(self.knobs["opening"]))}
         return slot
 
     def lower_id_headings(self, view: RobotView) -> list:
