@@ -737,3 +737,29 @@ def test_ir2_opening_drives_every_robot_to_its_allocated_viewpoint_for_the_first
     assert prep_of(1, (100, 13), (140, 13), opening=0).unpack_slot == -1
     with pytest.raises(Exception, match="opening"):
         make_planner("ir2", 0, 2, b.shape, {"opening": -1})
+
+
+def test_ir2_tether_closes_the_moves_that_would_leave_every_linked_teammates_sight_only_early():
+    """`tether`: before that step a robot that sees a linked teammate (within tether_radius, line
+    of sight through known free cells) may not take a slot whose node sees none; a robot already
+    out of sight, a later step and the knob off change nothing."""
+    b = corridor_belief(length=300, known_to=200, close_left=False)
+
+    def prep_of(mate_xy, step=1, tether=10, here=(100, 13)):
+        p = make_planner("ir2", 1, 2, b.shape, {"map_surplus": "off", "tether": tether, "tether_radius": 40.0,
+                                                "spread": 0.0})
+        rec = {0: TeammateRecord(np.array(mate_xy), step, 0, {})}
+        return p, p.prepare(RobotView(1, 2, step, np.array(here), b, rec, [0]))
+
+    p, prep = prep_of((65, 13))
+    xy = {int(s): prep.obs.node_xy[prep.obs.neighbor_indices[s]] for s in np.flatnonzero(prep.obs.neighbor_mask)}
+    far = {s for s, q in xy.items() if s > 0 and np.hypot(*(q - (65, 13))) > 40}
+    assert any(xy[s][0] > 100 for s in far) and any(xy[s][0] < 100 for s in far)  # east, and beyond it west
+    assert set(prep.tether_closed) == far and len(far) < len(xy) - 1
+    assert far <= set(p.closed_slots(prep))
+    assert prep_of((65, 13), step=10)[1].tether_closed == ()  # the tether is over
+    assert prep_of((65, 13), tether=0)[1].tether_closed == ()
+    assert prep_of((65, 5))[1].tether_closed == ()  # behind the wall: out of sight already
+    assert prep_of((30, 13))[1].tether_closed == ()  # too far already
+    with pytest.raises(Exception, match="tether"):
+        make_planner("ir2", 0, 2, b.shape, {"tether": -1})

@@ -232,6 +232,14 @@ DEFAULTS = {
     # mostly with one robot leaving the whole team of four (3 + 1), where pursuit's allocation
     # first splits the team in pairs.
     "opening": 0,
+    # Tether (0 = off): for the first this many steps, a robot that sees a linked teammate (within
+    # `tether_radius` cells, the straight line between them through cells its map knows free) may
+    # not take a slot whose node would see none. A split in pairs stays open, a robot walking off
+    # from the whole team does not. The long corridor splits (session 39) mostly begin at steps
+    # 4-12 with one robot leaving all three others; under the signal model a wall cuts a link
+    # within a few cells, hence line of sight and not distance alone.
+    "tether": 0,
+    "tether_radius": 40.0,
     # Late stretch (0 = off): from this step of the episode on, a move of at least half a node
     # spacing but shorter than max_hop drives on along its line to max_hop cells where that stays
     # in known free space. Session 38's `stretch` on every move cut corridor steps by 18 at +64
@@ -254,6 +262,7 @@ class Prepared:
     commit_slot: int = -1  # the slot `commit_after` takes now (-1: the policy decides)
     return_slot: int = -1  # the slot `return_after` takes now (-1: the policy decides)
     unpack_slot: int = -1  # the slot `unpack` takes now (-1: the policy decides)
+    tether_closed: tuple = ()  # slots `tether` closes now (they would leave every teammate's sight)
 
     @property
     def rule_slot(self) -> int:
@@ -281,6 +290,9 @@ class IR2Planner(GraphPlanner):
             raise ConfigError(f"planner.backtrack: expected open, once or closed, got {self.knobs['backtrack']!r}")
         if int(self.knobs["opening"]) < 0:
             raise ConfigError(f"planner.opening: expected a step count >= 0 (0 = off), got {self.knobs['opening']!r}")
+        if int(self.knobs["tether"]) < 0 or not float(self.knobs["tether_radius"]) > 0:
+            raise ConfigError(f"planner.tether: expected a step count >= 0 (0 = off) and tether_radius > 0, got "
+                              f"{self.knobs['tether']!r}, {self.knobs['tether_radius']!r}")
         if int(self.knobs["late_stretch"]) < 0:
             raise ConfigError(f"planner.late_stretch: expected a step >= 0 (0 = off), got {self.knobs['late_stretch']!r}")
         if self.knobs["spread_mode"] not in ("near", "heading"):
@@ -366,7 +378,30 @@ class IR2Planner(GraphPlanner):
         unpack = self.unpack_slot(g, obs, view) if hand < 0 else -1
         return Prepared(g, obs, from_observation(obs), view.belief.version, self.back_slot(g, obs, view),
                         hand, self.spread_penalty(obs, view), commit if hand < 0 else -1,
-                        back if hand < 0 else -1, unpack)
+                        back if hand < 0 else -1, unpack, self.tether_slots(obs, view))
+
+    def tether_slots(self, obs: Observation, view: RobotView) -> tuple:
+        """The open move slots `tether` closes now: before step `tether`, for a robot that sees a
+        linked teammate, those whose node would see none (see DEFAULTS); () when none or all."""
+        if view.step >= int(self.knobs["tether"]) or not view.connected:
+            return ()
+        mates = np.array([view.teammates[j].position[:2] for j in view.connected if j in view.teammates], np.int64)
+        if not len(mates):
+            return ()
+        here = np.asarray(view.position[:2], np.int64)
+        nodes = obs.neighbor_indices
+        moves = np.flatnonzero(obs.neighbor_mask)
+        moves = moves[moves > 0]
+        points = np.vstack([here[None], obs.node_xy[nodes[moves]].astype(np.int64)])
+        a, b = np.repeat(points, len(mates), axis=0), np.tile(mates, (len(points), 1))
+        near = np.hypot(*(a - b).T) <= float(self.knobs["tether_radius"])
+        seen = near.copy()
+        seen[near] = segments_clear(self.graph.free, a[near], b[near])
+        seen = seen.reshape(len(points), len(mates)).any(axis=1)
+        if not seen[0]:
+            return ()  # already out of sight: `tether` keeps links, it does not make them
+        shut = moves[~seen[1:]]
+        return tuple(int(s) for s in shut) if len(shut) < int(obs.neighbor_mask.sum()) else ()
 
     def unpack_slot(self, g: CombinedGraph, obs: Observation, view: RobotView) -> int:
         """The slot toward the viewpoint the team's allocation gives this robot while it stands
@@ -639,6 +674,7 @@ class IR2Planner(GraphPlanner):
             closed.append(0)
         if prep.back_slot >= 0:
             closed.append(prep.back_slot)
+        closed += [s for s in prep.tether_closed if s not in closed]
         n_open = int(prep.obs.neighbor_mask.sum())
         if len(closed) >= n_open:  # keep a move: the way back before an idle stay
             closed = [s for s in closed if s == 0][: n_open - 1]
