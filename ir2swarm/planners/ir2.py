@@ -237,7 +237,10 @@ DEFAULTS = {
     # not take a slot whose node would see none. A split in pairs stays open, a robot walking off
     # from the whole team does not. The long corridor splits (session 39) mostly begin at steps
     # 4-12 with one robot leaving all three others; under the signal model a wall cuts a link
-    # within a few cells, hence line of sight and not distance alone.
+    # within a few cells, hence line of sight and not distance alone. Session 40, tether 20 within
+    # 100 cells on corridor seeds 0 and 2: +1.6 +- 28.3 cells against off at 98.0 % either way, 18
+    # long splits against 21. It binds only the robot that would leave; the three it would leave
+    # may still walk out of its sight (a guess, not traced).
     "tether": 0,
     "tether_radius": 40.0,
     # Late stretch (0 = off): from this step of the episode on, a move of at least half a node
