@@ -230,7 +230,9 @@ DEFAULTS = {
     # viewpoint the team's greedy allocation gives it (as `unpack` does, from the start block).
     # Session 39: the corridor splits that leave a robot alone for 150+ steps begin at steps 4-12,
     # mostly with one robot leaving the whole team of four (3 + 1), where pursuit's allocation
-    # first splits the team in pairs.
+    # first splits the team in pairs. Session 40, 12 against off: corridor (seeds 0, 2-4, 11-18,
+    # 1200 maps) -15.5 +- 14.3 cells at 97.4 % against 97.0 %, long splits 74 against 103; but
+    # hybrid (seeds 0, 2-4) +21.1 +- 15.5 at 99.8 % against 100 %, runs alone >= 100 25 against 19.
     "opening": 0,
     # Tether (0 = off): for the first this many steps, a robot that sees a linked teammate (within
     # `tether_radius` cells, the straight line between them through cells its map knows free) may
