@@ -244,7 +244,7 @@ DEFAULTS = {
     # long splits against 21. It binds only the robot that would leave; the three it would leave
     # may still walk out of its sight (a guess, not traced).
     "tether": 0,
-    "tether_radius": 40.0,
+    "tether_radius": 100.0,  # as screened; the signal model links 69-311 cells apart in the open (by X_g)
     # Late stretch (0 = off): from this step of the episode on, a move of at least half a node
     # spacing but shorter than max_hop drives on along its line to max_hop cells where that stays
     # in known free space. Session 38's `stretch` on every move cut corridor steps by 18 at +64
