@@ -4,7 +4,8 @@ for the robot with the longest run of steps without any link, it prints the step
 and ended, that robot's own explored share and the team union's share at the onset, the distance
 to its nearest teammate one step before, and the size of the component it left.
 
-Usage: python scripts/split_onset.py PRESET|CONFIG.yaml EVAL.json [T=150] [LIMIT episodes]"""
+Usage: python scripts/split_onset.py PRESET|CONFIG.yaml EVAL.json [T=150] [LIMIT episodes]
+(the config EVAL.json was made with; replay_ok is False where a replay does not match)."""
 import json
 import sys
 
@@ -21,6 +22,7 @@ limit = int(sys.argv[4]) if len(sys.argv) > 4 else 10**9
 cfg = load_config(preset if preset.endswith(".yaml") else f"configs/paper-{preset}.yaml")
 data = json.load(open(path))
 seed, planner = data["config"]["eval"]["seed"], data["planner"]
+cfg.eval.planner = planner
 picked = [e for e in data["episodes"] if e["alone_max"] >= threshold][:limit]
 print(f"{path}: {len(picked)} episodes with a robot alone >= {threshold} steps ({planner}, seed {seed})")
 print(" index  ok  robot  onset  end  own%  union%  gap_before  left_comp  replay_ok")
@@ -44,7 +46,6 @@ for e in picked:
         rec["gap"].append(gap)
         rec["comp"].append(comp)
 
-    cfg.eval.planner = planner
     run_episode(gt, planner, cfg, es, on_step=on_step)
     alone = ~np.array(rec["linked"])  # [steps, robots]
     best = (0, 0, 0)  # length, robot, start
